@@ -14,6 +14,7 @@ from scipy.linalg import lapack
 from scipy.linalg.blas import dgbmv
 
 from maglev_sim_ros.core import compiled
+from maglev_sim_ros.core.guideway_base import BandParts
 from maglev_sim_ros.core.params import load_scenario
 from maglev_sim_ros.core.simulation import make_guideway, start_position
 from maglev_sim_ros.core.stepper import CoupledStepper, GapClosedError
@@ -23,16 +24,41 @@ pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason='numba is not ins
 rng = np.random.default_rng(7)
 
 
-@pytest.mark.parametrize('order', ['C', 'F'])
+def _random_parts(kl, ku, n, p, runs, n_corr):
+    """Band parts with random templates of ``p`` columns, the given runs and corrections
+    (some entries repeated), and the full bands they stand for."""
+    T = tuple(rng.standard_normal((kl + ku + 1, p)) for _ in range(3))
+    rows = rng.integers(0, n, n_corr)
+    cols = np.clip(rows + rng.integers(-kl, ku + 1, n_corr), 0, n - 1)
+    rows[1::7], cols[1::7] = rows[::7][:len(rows[1::7])], cols[::7][:len(cols[1::7])]
+    parts = BandParts(T, np.array(runs, dtype=np.int64), rows, cols,
+                      rng.standard_normal((3, n_corr)))
+    return parts, parts.dense_bands(kl, ku)
+
+
 @pytest.mark.parametrize('kl, ku', [(4, 4), (3, 1), (0, 2)])
-def test_band_matvec_matches_blas_dgbmv(kl, ku, order):
-    n = 57
-    ab = np.array(rng.standard_normal((kl + ku + 1, n)), order=order)
-    x = rng.standard_normal(n)
-    y = rng.standard_normal(n)
-    expected = y - 0.7 * dgbmv(n, n, kl, ku, 1.0, np.asfortranarray(ab), x)
-    compiled.band_matvec_add(ab, kl, ku, x, y, -0.7)
+def test_band_parts_products_match_blas_dgbmv(kl, ku):
+    """y += alpha (A x + B z) from templates, runs and corrections, against dgbmv on the
+    full bands (runs that wrap round the template, one that starts mid-template)."""
+    n, p = 57, 13
+    parts, (A, B, K) = _random_parts(kl, ku, n, p, [[0, 10, 3], [10, 23, 0], [23, 36, 0],
+                                                   [36, 37, 12], [37, 50, 0], [50, 57, 2]],
+                                     40)
+    x, z, y = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
+    expected = y - 0.7 * (dgbmv(n, n, kl, ku, 1.0, np.asfortranarray(A), x)
+                          + dgbmv(n, n, kl, ku, 1.0, np.asfortranarray(B), z))
+    T = parts.templates
+    compiled.parts_matvec2_add(T[0], T[1], parts.runs, kl, ku, x, z, y, -0.7)
+    compiled.sparse_matvec2_add(parts.rows, parts.cols, parts.values[0], parts.values[1],
+                                x, z, y, -0.7)
     np.testing.assert_allclose(y, expected, rtol=0, atol=1e-13)
+    # full bands as one run, without corrections
+    full = BandParts.of_bands(A, B, K)
+    y = np.zeros(n)
+    compiled.parts_matvec2_add(full.templates[2], full.templates[2], full.runs, kl, ku, x,
+                               np.zeros(n), y, 1.0)
+    np.testing.assert_allclose(y, dgbmv(n, n, kl, ku, 1.0, np.asfortranarray(K), x),
+                               rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize('kl, ku', [(4, 4), (2, 3), (1, 0)])
@@ -55,7 +81,8 @@ def test_dense_solve_with_partial_pivoting_and_singular_matrix():
     rhs = rng.standard_normal(8)
     x, work = np.zeros(8), np.zeros(8)
     assert compiled._solve8(J.copy(), rhs, x, work)
-    np.testing.assert_allclose(x, np.linalg.solve(J, rhs), rtol=1e-12)
+    expected = np.linalg.solve(J, rhs)  # to round-off relative to the solution's size
+    np.testing.assert_allclose(x, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
     J[:, 3] = 0.0
     assert not compiled._solve8(J.copy(), rhs, x, work)
 

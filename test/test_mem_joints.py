@@ -209,3 +209,26 @@ def test_patch_table_reproduces_quadrature(element_length):
         assert np.abs(raw[343:] - tab[343:]).max() < 1e-12
     ref = patch_integrals(0.1, g.h, g.rho_A, g.EI)['M']
     assert np.abs(g.patch_data(0.1)[0]['M'] - ref).max() < 1e-12 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize('k_c', [1.0e7, None])
+def test_band_parts_are_the_banded_matrices(k_c):
+    """The compiled step reads M, C, K as shared mesh templates plus each configuration's
+    joint patches and bearings (BandParts); they must be the bands exactly, at any phase,
+    speed and acceleration, and share their templates between phases."""
+    gp = GuidewayParams(k_c=k_c, element_length=0.5, domain_behind=20.0, domain_ahead=30.0)
+    model = MovingFrameGuideway(gp, magnet_offsets=(-10.0, 10.0))
+    seen = set()
+    for s, V, A in [(0.0, 0.0, 0.0), (3.1, 83.0, 0.0), (13.37, 83.0, 0.0),
+                    (26.0, 120.0, -2.5), (51.7, 40.0, 1.0)]:
+        model.set_motion(s, V, A)
+        bands = model.banded_matrices()
+        parts = model.band_parts()
+        for a, b in zip(bands, parts.dense_bands(model.kl, model.ku)):
+            np.testing.assert_array_equal(a, b)
+        if V == 83.0:
+            seen.add(id(parts.templates[1]))
+        assert parts.runs[0, 0] == 0 and parts.runs[-1, 1] == model.n_dof
+        assert len(parts.runs) <= model.N_s + 2  # a run per span (or one: continuous)
+        assert len(parts.rows) < 0.1 * bands[0].size  # the corrections are a few entries
+    assert len(seen) == 1  # one set of templates per speed, shared by the phases

@@ -5,9 +5,11 @@ Python interpreter, not in arithmetic: about 150 NumPy calls on arrays of 8 to 1
 entries (``bench/core_step.py``; README, "Performance"). :func:`advance` does the part of the
 step after the guideway operator is known, in one compiled call:
 
-1. the guideway's history right-hand side (two or three band products) and its solve with
-   the LU factors of the effective matrix (LAPACK ``dgbtrf`` layout and pivots, solved
-   as ``dgbtrs`` does);
+1. the guideway's history right-hand side (two or three band products, the matrices given
+   as :class:`~maglev_sim_ros.core.guideway_base.BandParts`: templates shared by every
+   configuration plus a few hundred corrections, so that a step reads ~10 kB of them
+   instead of 144 kB of bands) and its solve with the LU factors of the effective matrix
+   (LAPACK ``dgbtrf`` layout and pivots, solved as ``dgbtrs`` does);
 2. the vehicle's history and free response (dense, 18 or 10 DOFs);
 3. Newton's method on the eight magnet forces, the force law and the built-in control
    law included (linear Eq. 5 or nonlinear Eq. 3, current limits, the affine shortcut);
@@ -84,32 +86,39 @@ def _diagonal(r, ku, n):
 
 
 @_jit
-def band_matvec_add(ab, kl, ku, x, y, alpha):
-    """``y += alpha A x`` for ``A`` in LAPACK band storage ``ab[ku + i - j, j]``.
+def parts_matvec2_add(TA, TB, runs, kl, ku, x, z, y, alpha):
+    """``y += alpha (A x + B z)`` for two matrices of one band shape given by their
+    templates ``TA``, ``TB`` and the shared column ``runs``
+    (:class:`~maglev_sim_ros.core.guideway_base.BandParts`; corrections not included).
 
-    Diagonal by diagonal (``i = j + r - ku`` on band row ``r``), on views that start at
-    index 0 so that the compiler drops the negative-index checks and vectorises: unit
-    stride when ``ab`` is C-ordered, which the stepper's cache ensures for this kernel
-    (5 times faster than an element loop here).
+    Diagonal by diagonal (``i = j + r - ku`` on band row ``r``) and run by run, on views
+    that start at index 0 so that the compiler drops the negative-index checks and
+    vectorises: unit stride in the C-ordered templates, as fast as a full band (5 times
+    faster than an element loop here), while the templates stay in cache from step to step.
     """
     n = x.shape[0]
     for r in range(kl + ku + 1):
-        d, j0, m = _diagonal(r, ku, n)
-        yy, rr, xx = y[j0 + d:j0 + d + m], ab[r, j0:j0 + m], x[j0:j0 + m]
-        for k in range(m):
-            yy[k] += alpha * rr[k] * xx[k]
+        d = r - ku
+        for q in range(runs.shape[0]):
+            j0, j1, c0 = runs[q, 0], runs[q, 1], runs[q, 2]
+            lo, hi = max(j0, -d), min(j1, n - d)
+            m = hi - lo
+            if m <= 0:
+                continue
+            c = c0 + lo - j0
+            yy, xx, zz = y[lo + d:lo + d + m], x[lo:hi], z[lo:hi]
+            ta, tb = TA[r, c:c + m], TB[r, c:c + m]
+            for k in range(m):
+                yy[k] += alpha * (ta[k] * xx[k] + tb[k] * zz[k])
 
 
 @_jit
-def band_matvec2_add(A, B, kl, ku, x, z, y):
-    """``y += A x + B z`` for two matrices of one band shape (one pass over ``y``)."""
-    n = x.shape[0]
-    for r in range(kl + ku + 1):
-        d, j0, m = _diagonal(r, ku, n)
-        yy, ar, br = y[j0 + d:j0 + d + m], A[r, j0:j0 + m], B[r, j0:j0 + m]
-        xx, zz = x[j0:j0 + m], z[j0:j0 + m]
-        for k in range(m):
-            yy[k] += ar[k] * xx[k] + br[k] * zz[k]
+def sparse_matvec2_add(rows, cols, a, b, x, z, y, alpha):
+    """``y += alpha (A x + B z)`` for the corrections ``A[rows[e], cols[e]] += a[e]``,
+    ``B[rows[e], cols[e]] += b[e]``."""
+    for e in range(rows.shape[0]):
+        c = cols[e]
+        y[rows[e]] += alpha * (a[e] * x[c] + b[e] * z[c])
 
 
 @_jit
@@ -228,7 +237,8 @@ def _magnet_law(mag, h, yd, ydd, currents, use_currents, i_out, clipped, Fh, dF_
 @_jit
 def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, work, ints,
             gap, defl, gap_rate, vel, acc, cur, force,
-            M, C, K, kl, ku, lu, piv, Xn, Fg, idx, vals, riv, rvv, riu, rvu,
+            TM, TC, TK, runs, crows, ccols, cvals, kl, ku, lu, piv, Xn, Fg, idx, vals, riv,
+            rvv, riu, rvu,
             u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1,
             z, dz, V1, currents, use_currents, F):
     """One step after the guideway operator is known; see the module docstring.
@@ -236,8 +246,9 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     The arguments come in four groups, so that the caller can keep the first two as
     tuples: what is fixed for a stepper (coefficients, vehicle matrices, scratch, the
     output arrays), what is fixed for a guideway configuration, the states, the step's
-    inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (band ``M``, ``C``,
-    ``K``; ``lu``, ``piv``; ``Xn``, ``Fg``; rows ``idx``, ``vals``; rate rows ``riv``,
+    inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (``M``, ``C``, ``K`` as
+    the band parts' templates ``TM``, ``TC``, ``TK``, ``runs`` and corrections ``crows``,
+    ``ccols``, ``cvals``; ``lu``, ``piv``; ``Xn``, ``Fg``; rows ``idx``, ``vals``; rate rows ``riv``,
     ``rvv``, ``riu``, ``rvu``), the states at the step's start (``u``, ``ud``, ``udd`` in
     the step's coordinates; ``q``, ``qd``, ``qdd``), the vehicle's matrices, the
     irregularity ``z`` (m) and its slope ``dz`` under the magnets at the step's end, the
@@ -266,9 +277,13 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
         tM[i] = bm0 * u[i] + bm1 * ud[i] + bm2 * udd[i]
         tC[i] = bc0 * u[i] + bc1 * ud[i] + bc2 * udd[i]
         x0[i] = 0.0
-    band_matvec2_add(M, C, kl, ku, tM, tC, x0)
-    if af != 0.0:
-        band_matvec_add(K, kl, ku, u, x0, -af)
+    parts_matvec2_add(TM, TC, runs, kl, ku, tM, tC, x0, 1.0)
+    sparse_matvec2_add(crows, ccols, cvals[0], cvals[1], tM, tC, x0, 1.0)
+    if af != 0.0:  # - af K u, as K u + 0 u
+        for i in range(n):
+            tC[i] = 0.0
+        parts_matvec2_add(TK, TK, runs, kl, ku, u, tC, x0, -af)
+        sparse_matvec2_add(crows, ccols, cvals[2], cvals[2], u, tC, x0, -af)
     band_lu_solve(lu, kl, ku, piv, x0)
     # scratch: the 8 x 8 Jacobian, then 8-vectors
     J = work[:nm * nm].reshape((nm, nm))

@@ -23,8 +23,63 @@ from __future__ import annotations
 
 import abc
 import math
+from typing import NamedTuple
 
 import numpy as np
+
+
+class BandParts(NamedTuple):
+    """``M``, ``C``, ``K`` as band templates plus sparse corrections (same units).
+
+    ``runs[q] = (j0, j1, c0)``: the band columns ``j0 <= j < j1`` are the template's columns
+    ``c0 + j - j0``, i.e. ``A[j + r - ku, j] = T_A[r, c0 + j - j0]`` for the entries inside
+    the matrix; then ``values[k_A, e]`` is added at ``(rows[e], cols[e])`` (summed where an
+    entry repeats). ``T_A = templates[k_A]``, shape ``(kl + ku + 1, p)``, ``k_A`` = 0, 1, 2
+    for ``M``, ``C``, ``K``; the runs cover ``0 .. n_dof`` in order. A guideway whose
+    columns repeat (the moving frame's uniform mesh: a run per span) keeps ``p`` small and
+    shares its templates between configurations, so a cached step operator holds only
+    what differs (a few kB instead of the bands' 144 kB); any other can give its full
+    bands as one run.
+    """
+
+    templates: tuple
+    runs: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+    values: np.ndarray
+
+    @staticmethod
+    def runs_of(columns) -> np.ndarray:
+        """``runs`` of the column map ``columns[j]`` (band column ``j`` = template column
+        ``columns[j]``): maximal stretches of consecutive template columns."""
+        columns = np.asarray(columns)
+        breaks = np.nonzero(np.diff(columns) != 1)[0] + 1
+        starts = np.r_[0, breaks]
+        stops = np.r_[breaks, len(columns)]
+        return np.stack([starts, stops, columns[starts]], axis=1).astype(np.int64)
+
+    @classmethod
+    def of_bands(cls, M, C, K):
+        """The parts of full bands: one run, no corrections."""
+        n = M.shape[1]
+        empty = np.zeros(0, dtype=np.int64)
+        return cls(tuple(np.array(b, order='C') for b in (M, C, K)),
+                   np.array([[0, n, 0]], dtype=np.int64), empty, empty.copy(),
+                   np.zeros((3, 0)))
+
+    def dense_bands(self, kl: int, ku: int) -> tuple:
+        """The full bands ``(M, C, K)`` again (for checks; the compiled step reads parts)."""
+        n = int(self.runs[-1, 1])
+        columns = np.concatenate([c0 + np.arange(j1 - j0) for j0, j1, c0 in self.runs])
+        r, j = np.meshgrid(np.arange(kl + ku + 1), np.arange(n), indexing='ij')
+        i = j + r - ku
+        out = []
+        for k, T in enumerate(self.templates):
+            b = np.array(T[:, columns], order='C')
+            b[(i < 0) | (i >= n)] = 0.0
+            np.add.at(b, (ku + self.rows - self.cols, self.cols), self.values[k])
+            out.append(b)
+        return tuple(out)
 
 
 class GuidewayModel(abc.ABC):
@@ -70,6 +125,20 @@ class GuidewayModel(abc.ABC):
         Units: M in kg (per generalised coordinate), C in N s/m, K in N/m (rotational
         coordinates carry the matching units). The caller must not modify them.
         """
+
+    def band_parts(self) -> BandParts:
+        """:meth:`banded_matrices` as :class:`BandParts` (what the compiled step reads).
+
+        The default takes the full bands, converted once if they never change
+        (``matrices_constant``); the moving frame returns its mesh templates and
+        per-configuration corrections.
+        """
+        if not getattr(self, 'matrices_constant', False):
+            return BandParts.of_bands(*self.banded_matrices())
+        memo = getattr(self, '_band_parts_memo', None)
+        if memo is None:
+            memo = self._band_parts_memo = BandParts.of_bands(*self.banded_matrices())
+        return memo
 
     @abc.abstractmethod
     def shape_rows(self, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -80,7 +80,7 @@ import scipy.linalg
 
 from . import beam
 from .damping import rayleigh_from_params
-from .guideway_base import GuidewayModel
+from .guideway_base import BandParts, GuidewayModel
 from .newmark import banded_matvec
 
 _GX, _GW = beam.gauss_legendre_01(4)
@@ -318,6 +318,8 @@ class MovingFrameGuideway(GuidewayModel):
         self._outside = (ii < 0) | (ii >= n)
         self._layout_key = None
         self._combo_key = None
+        self._combo_templates = None
+        self._corrections = (np.zeros(0, dtype=int), np.zeros((4, 0)))
         self._touched = np.zeros(0, dtype=int)
         self._block_cache = {}
         self._remap_plans = {}
@@ -352,7 +354,7 @@ class MovingFrameGuideway(GuidewayModel):
         self._tpl_period = c1 - c0
 
     _LAYOUT_ATTRS = ('joint_nodes', 'r_idx', 'w_idx', 'th_idx', 'elem_dofs', '_tpl_cols',
-                     '_blk_flat', '_blk_src')
+                     '_tpl_runs', '_blk_flat', '_blk_src')
 
     def _set_layout(self, n0):
         """DOF layout with joints at nodes ``n0 + i m`` (``n0`` in 1..m), remembered per n0.
@@ -394,6 +396,8 @@ class MovingFrameGuideway(GuidewayModel):
         e = np.arange(self.n_el)
         self.elem_dofs = np.stack([w[e], th[e], w[e + 1], th[e + 1]], axis=1)
         self._tpl_cols = col
+        # the band parts' columns (see _base_matrices)
+        self._tpl_runs = BandParts.runs_of(col if self.has_joints else np.arange(nd))
         if self.has_joints:
             # flat band indices of each joint's 7x7 patch block (DOFs r-4 .. r+2)
             a, b = np.meshgrid(np.arange(7), np.arange(7), indexing='ij')
@@ -414,9 +418,19 @@ class MovingFrameGuideway(GuidewayModel):
             return
         M0, G0, H0, K0, D0 = self._tpl
         V, A, a0, a1 = self.V, self.A, self.alpha_0, self.alpha_1
-        tM = M0
-        tC = a0 * M0 + a1 * K0 - 2.0 * V * G0
-        tK = K0 - V * V * H0 - (A + a0 * V) * G0 - a1 * V * D0
+        if self._combo_templates is None or self._combo_templates[0] != (V, A):
+            # templates at this speed, for every layout (shared by the band parts)
+            tM = M0
+            tC = a0 * M0 + a1 * K0 - 2.0 * V * G0
+            tK = K0 - V * V * H0 - (A + a0 * V) * G0 - a1 * V * D0
+            # the band parts' templates: the mesh's with joints (a run of columns per
+            # span); the whole base band without (a continuous beam's repeats every node,
+            # too short a run to be worth it, and its layout never changes)
+            parts = (tM, tC, tK) if self.has_joints else \
+                tuple(t[:, self._tpl_cols] for t in (tM, tC, tK))
+            self._combo_templates = ((V, A), (tM, tC, tK),
+                                     tuple(np.array(t, order='C') for t in parts))
+        tM, tC, tK = self._combo_templates[1]
         col = self._tpl_cols
         out = []
         for t in (tM, tC, tK, K0):
@@ -477,8 +491,10 @@ class MovingFrameGuideway(GuidewayModel):
             for w, row in zip((M, C, K, Ks), v):
                 np.add.at(w.reshape(-1), flat, row)
             self._touched = flat
+            self._corrections = (flat, v)
         else:
             self._touched = np.zeros(0, dtype=int)
+            self._corrections = (self._touched, np.zeros((4, 0)))
         self._dirty = False
 
     def _joint_block(self):
@@ -580,6 +596,18 @@ class MovingFrameGuideway(GuidewayModel):
         """``(M, C, K)`` in band storage at the current motion (kg, N s/m, N/m)."""
         self._update()
         return self._M, self._C, self._K
+
+    def band_parts(self):
+        """The matrices as the mesh's column templates at this speed (shared by every
+        configuration) plus this configuration's joint patches and bearings
+        (:class:`~maglev_sim_ros.core.guideway_base.BandParts`)."""
+        self._update()
+        flat, v = self._corrections
+        n = self.n_dof
+        r, j = np.divmod(flat, n)
+        return BandParts(self._combo_templates[2], self._tpl_runs,
+                         np.ascontiguousarray(j + r - self.ku, dtype=np.int64),
+                         np.ascontiguousarray(j, dtype=np.int64), np.array(v[:3], order='C'))
 
     def static_banded_stiffness(self):
         """Stiffness without speed terms: bending, joint springs and bearings."""

@@ -78,7 +78,9 @@ KERNELS = ('auto', 'numba', 'numpy')
 class GuidewayOperator(NamedTuple):
     """What one step needs of the guideway at one configuration (see ``_guideway_operator``).
 
-    ``M, C, K``: band storage (``K`` may be ``None`` in a cache entry without alpha_f);
+    ``M, C, K``: band storage (``K`` may be ``None`` in a cache entry without alpha_f; all
+    three ``None`` in a cache entry of the compiled kernel, which reads the guideway's
+    :class:`~.guideway_base.BandParts` through ``kernel_args`` instead);
     ``lu, piv``: LU of the effective matrix ``S``; ``Xn = S^-1 N`` (n x 8, m/N) and
     ``Fg = N^T S^-1 N`` (8 x 8, m/N); ``idx, vals``: the rows under the magnets;
     ``rate_rows``: :meth:`GuidewayModel.rate_rows` under the magnets; ``mid_rows``:
@@ -417,6 +419,9 @@ class CoupledStepper:
                 return self.out
             except compiled.CompileError as exc:  # raised before the kernel runs at all
                 self._fall_back_to_numpy(exc)
+                if M is None:  # a cached entry of the compiled kernel: build it again
+                    op = self._guideway_operator()
+                    M, C, K, lu, piv, Xn, Fg, idx, vals = op[:9]
         kl, ku = gw.kl, gw.ku
         x0 = self._guideway_history(M, C, K, u, ud, udd)
         x0, info = lapack.dgbtrs(lu, kl, ku, x0, piv, overwrite_b=True)
@@ -531,7 +536,6 @@ class CoupledStepper:
         self._c_no_currents = np.zeros(N_MAGNETS)
         self._c_mdofs = np.ascontiguousarray(self.mdofs, dtype=np.int64)
         self._spare_v = (np.zeros(nv), np.zeros(nv), np.zeros(nv))
-        self._c_bands = None
         o = self.out
         self._c_fixed = (coef, mag, self.newton_max_iter, self._c_t, self._c_x0, self._Mv,
                          self._Cv, self._Kv, self._gv, self._Sv_inv, self._SvB, self._Fv,
@@ -548,13 +552,15 @@ class CoupledStepper:
                       f'{str(exc).splitlines()[0] if str(exc) else ""}); using the NumPy path',
                       RuntimeWarning, stacklevel=3)
         self.kernel = 'numpy'
+        self._op_cache.clear()  # its entries hold the band parts, not the bands
 
-    def _kernel_args(self, op):
-        """``op`` with its arguments of :func:`compiled.advance` attached."""
+    def _kernel_args(self, op, parts):
+        """``op`` with its arguments of :func:`compiled.advance` attached, the matrices
+        given by the guideway's :class:`~.guideway_base.BandParts` ``parts``."""
         gw = self.guideway
         return op._replace(kernel_args=(
-            op.M, op.C, op.M if op.K is None else op.K, gw.kl, gw.ku, op.lu, op.piv, op.Xn,
-            op.Fg, op.idx, op.vals, *op.rate_rows))
+            *parts.templates, parts.runs, parts.rows, parts.cols, parts.values, gw.kl, gw.ku,
+            op.lu, op.piv, op.Xn, op.Fg, op.idx, op.vals, *op.rate_rows))
 
     def _advance_compiled(self, op, z, X1, t1, s1, V1, A, s_comp, currents, n_given) -> None:
         """The rest of :meth:`step` in one compiled call (:func:`compiled.advance`)."""
@@ -673,45 +679,31 @@ class CoupledStepper:
         Fg = np.einsum('kp,kpj->kj', vals, Xn[idx, :])
         entry = GuidewayOperator(M, C, K, lu, piv, Xn, Fg, idx, vals,
                                  gw.rate_rows(self.offsets), gw.midspan_rows())
+        parts = None
         if self.kernel == 'numba':
-            # one memory layout for every call, so the kernel is compiled once: bands in C
-            # order (it runs along the diagonals), LAPACK's outputs in Fortran order
+            # one memory layout for every call, so the kernel is compiled once: LAPACK's
+            # outputs in Fortran order, the rest C-ordered (the band parts already are)
             c = np.ascontiguousarray
-            Mc, Cc, Kc = self._compiled_bands(M, C, K)
             entry = entry._replace(
-                M=Mc, C=Cc, K=Kc, lu=np.asfortranarray(lu), Xn=np.asfortranarray(Xn),
-                idx=c(idx), vals=c(vals), rate_rows=tuple(c(a) for a in entry.rate_rows))
-            entry = self._kernel_args(entry)
+                lu=np.asfortranarray(lu), Xn=np.asfortranarray(Xn), idx=c(idx), vals=c(vals),
+                rate_rows=tuple(c(a) for a in entry.rate_rows))
+            parts = gw.band_parts()
+            entry = self._kernel_args(entry, parts)
         if key is not None:
             if len(self._op_cache) >= self.operator_cache_size:
                 del self._op_cache[next(iter(self._op_cache))]  # oldest first
-            # BLAS dgbmv takes Fortran order as is (it copies a C-ordered band each call)
-            order = 'C' if self.kernel == 'numba' else 'F'
             mid = entry.mid_rows
-            self._op_cache[key] = entry._replace(
-                M=np.array(M, order=order), C=np.array(C, order=order),
-                K=np.array(K, order=order) if self.alpha_f else None,
+            kept = entry._replace(
                 idx=idx.copy(), vals=vals.copy(),
                 rate_rows=tuple(a.copy() for a in entry.rate_rows),
                 mid_rows=None if mid is None else (mid[0].copy(), mid[1].copy()))
-            if self.kernel == 'numba':
-                self._op_cache[key] = self._kernel_args(self._op_cache[key])
+            if self.kernel == 'numba':  # the kernel reads the band parts, not the bands
+                kept = self._kernel_args(kept._replace(M=None, C=None, K=None), parts)
+            else:  # BLAS dgbmv takes Fortran order as is (it copies a C-ordered band)
+                kept = kept._replace(M=np.array(M, order='F'), C=np.array(C, order='F'),
+                                     K=np.array(K, order='F') if self.alpha_f else None)
+            self._op_cache[key] = kept
         return entry
-
-    def _compiled_bands(self, M, C, K):
-        """``M, C, K`` as the kernel takes them: C-ordered and writeable (Numba types a
-        read-only array apart). Matrices that never change (``matrices_constant``: the
-        land-fixed model's, handed out read-only) are converted once."""
-        memo = self._c_bands
-        if memo is not None and memo[0] is M and memo[1] is C and memo[2] is K:
-            return memo[3]
-
-        def conv(a):
-            return a if a.flags.c_contiguous and a.flags.writeable else np.array(a, order='C')
-        out = (conv(M), conv(C), conv(K))
-        if getattr(self.guideway, 'matrices_constant', False):
-            self._c_bands = (M, C, K, out)
-        return out
 
     # ------------------------------------------------------------------ outputs
     def _fill_outputs(self, F, current, n_clipped, iterations=0, interface=None) -> None:
