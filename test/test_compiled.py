@@ -41,9 +41,8 @@ def test_band_parts_products_match_blas_dgbmv(kl, ku):
     """y += alpha (A x + B z) from templates, runs and corrections, against dgbmv on the
     full bands (runs that wrap round the template, one that starts mid-template)."""
     n, p = 57, 13
-    parts, (A, B, K) = _random_parts(kl, ku, n, p, [[0, 10, 3], [10, 23, 0], [23, 36, 0],
-                                                   [36, 37, 12], [37, 50, 0], [50, 57, 2]],
-                                     40)
+    runs = [[0, 10, 3], [10, 23, 0], [23, 36, 0], [36, 37, 12], [37, 50, 0], [50, 57, 2]]
+    parts, (A, B, K) = _random_parts(kl, ku, n, p, runs, 40)
     x, z, y = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
     expected = y - 0.7 * (dgbmv(n, n, kl, ku, 1.0, np.asfortranarray(A), x)
                           + dgbmv(n, n, kl, ku, 1.0, np.asfortranarray(B), z))
