@@ -249,8 +249,9 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (``M``, ``C``,
     ``K`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``runs`` and corrections
     ``crows``, ``ccols``, ``cvals``; ``lu``, ``piv``; ``Xn``, ``Fg``; rows ``idx``, ``vals``;
-    rate rows ``riv``, ``rvv``, ``riu``, ``rvu``), the states at the step's start (``u``, ``ud``, ``udd`` in
-    the step's coordinates; ``q``, ``qd``, ``qdd``), the vehicle's matrices, the
+    rate rows ``riv``, ``rvv``, ``riu``, ``rvu``), the states at the step's start (``u``,
+    ``ud``, ``udd`` in the step's coordinates; ``q``, ``qd``, ``qdd``), the vehicle's
+    matrices, the
     irregularity ``z`` (m) and its slope ``dz`` under the magnets at the step's end, the
     speed ``V1`` (m/s) there, the given currents (A) if ``use_currents``, and the forces
     ``F`` (N) of the last step as Newton's start.
