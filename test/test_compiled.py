@@ -199,3 +199,29 @@ def test_a_numba_that_cannot_compile_the_kernel_falls_back_to_the_numpy_path(mon
     reference.step()
     for _ in range(50):
         np.testing.assert_array_equal(_outputs(st.step()), _outputs(reference.step()))
+
+
+@pytest.mark.parametrize('V, A', [(83.3, 0.0), (120.0, -9.0), (-60.0, 4.0)])
+def test_compiled_remap_is_the_numpy_remap_bit_for_bit(V, A):
+    """The moving frame's remap (node crossings of the joints, either direction) applied by
+    the compiled helper and by NumPy from the same plans: identical states."""
+    sc = BASE.with_values(**{'simulation.speed': abs(V)})
+    models = [make_guideway(sc) for _ in range(2)]
+    models[1].compiled_remap = True
+    n = models[0].n_dof
+    states = [[rng.standard_normal(n) for _ in range(3)]]
+    states.append([x.copy() for x in states[0]])
+    s, v, dt, crossings = 1.0, V, 1e-3, 0
+    for gw in models:
+        gw.start(s, v)
+    for _ in range(400):
+        s, v = s + v * dt, v + A * dt
+        F_before = models[0]._F
+        for gw, st in zip(models, states):
+            gw.set_motion(s, v, A)
+            gw.remap_state(*st)
+        crossings += models[0]._F != F_before
+        for a, b in zip(*states):
+            np.testing.assert_array_equal(a, b)
+    assert crossings > 50  # the joints crossed nodes (a remap with enrichment terms)
+    assert np.abs(states[0][0]).max() > 0.1  # the states were not zeroed away

@@ -122,6 +122,36 @@ def sparse_matvec2_add(rows, cols, a, b, x, z, y, alpha):
 
 
 @_jit
+def _permute(x, tmp, dst, src):
+    """``x[dst] = x[src]`` (old values), zero elsewhere; ``tmp`` is scratch."""
+    for i in range(x.shape[0]):
+        tmp[i] = x[i]
+        x[i] = 0.0
+    for e in range(dst.shape[0]):
+        x[dst[e]] = tmp[src[e]]
+
+
+@_jit
+def remap_state(u, v, a, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_old, V_old, A_old):
+    """:meth:`MovingFrameGuideway.remap_state` after its plan is known, in place (the same
+    operations in the same order, so bit for bit): the DOF moves ``new[dst] = old[src]``,
+    then each target gains the enrichment ``r_src`` times ``c = c0 + xi_old c1`` and its
+    time derivatives (``c' = -V_old cdd``, ``c'' = -A_old cdd``)."""
+    _permute(u, tmp, dst, src)
+    _permute(v, tmp, dst, src)
+    _permute(a, tmp, dst, src)
+    for e in range(tgt.shape[0]):
+        c = c0[e] + xi_old * c1[e]
+        ct = -V_old * cdd[e]
+        ctt = -A_old * cdd[e]
+        k, i = tgt[e], r_src[e]
+        r0, r1, r2 = u[i], v[i], a[i]
+        u[k] += r0 * c
+        v[k] += r1 * c + r0 * ct
+        a[k] += r2 * c + 2.0 * r1 * ct + r0 * ctt
+
+
+@_jit
 def band_lu_solve(lu, kl, ku, piv, b):
     """Solve ``A x = b`` in place with ``dgbtrf``'s factors ``lu`` (``2 kl + ku + 1`` rows)
     and 0-based pivots ``piv`` (SciPy's), the way ``dgbtrs`` does without transposing."""

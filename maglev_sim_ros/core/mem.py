@@ -78,7 +78,7 @@ import math
 import numpy as np
 import scipy.linalg
 
-from . import beam
+from . import beam, compiled
 from .damping import rayleigh_from_params
 from .guideway_base import BandParts, GuidewayModel
 from .newmark import banded_matvec
@@ -262,6 +262,10 @@ def default_domain_length(k_c):
 class MovingFrameGuideway(GuidewayModel):
     """Guideway in the vehicle's moving frame (see the module docstring).
 
+    ``compiled_remap`` (default False): :meth:`remap_state` applies its plan with
+    :func:`compiled.remap_state` (the same arithmetic, bit for bit, a tenth of the time);
+    the stepper sets it when it runs the compiled kernel.
+
     Parameters
     ----------
     params : GuidewayParams
@@ -273,6 +277,8 @@ class MovingFrameGuideway(GuidewayModel):
     element_length, domain_behind, domain_ahead : optional overrides of ``params``.
     rayleigh : optional ``(alpha_0 [1/s], alpha_1 [s])``; ``(0, 0)`` undamped.
     """
+
+    compiled_remap = False
 
     def __init__(self, params, vehicle=None, magnet_offsets=None, element_length=None,
                  domain_behind=None, domain_ahead=None, rayleigh=None):
@@ -820,6 +826,10 @@ class MovingFrameGuideway(GuidewayModel):
             self._remap_plans[(n0_old, self._layout_key, dF)] = plan
         dst, src, tgt, r_src, c0, c1, cdd = plan
         tmp = self._remap_tmp
+        if self.compiled_remap:
+            compiled.remap_state(u, v, a, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_old,
+                                 V_old, A_old)
+            return
         for arr in (u, v, a):
             tmp[:] = arr
             arr[:] = 0.0
@@ -878,7 +888,9 @@ class MovingFrameGuideway(GuidewayModel):
         d0, dd = self._remap_coefficients(offs, dF, 0.0)
         d1, dd1 = self._remap_coefficients(offs, dF, 1.0)
         assert np.array_equal(dd, dd1)  # the coefficients are affine in xi_old
-        return dst, src, tgt, r_src, d0[sel], (d1 - d0)[sel], dd[sel]
+        i64 = np.int64  # one type for every plan (the compiled remap is typed once)
+        return (dst.astype(i64), src.astype(i64), tgt.astype(i64), r_src.astype(i64),
+                d0[sel], (d1 - d0)[sel], dd[sel])
 
     def _remap_coefficients(self, offs, dF, xi_old):
         """Change-of-variables data of a remap by ``dF`` nodes, flattened ``(d, dd)``.

@@ -224,6 +224,8 @@ class CoupledStepper:
         self._zeros8 = np.zeros(N_MAGNETS)  # read only by convention (Numba types a
         # read-only array apart, which would compile the kernel a second time)
         self.guideway = guideway
+        if hasattr(guideway, 'compiled_remap'):  # the moving frame's remap, compiled too
+            guideway.compiled_remap = self.kernel == 'numba'
         self.offsets = np.asarray(self.vehicle.magnet_offsets, dtype=float)
         self.mdofs = np.asarray(self.vehicle.magnet_dofs)
         self.h0 = scenario.magnet.h0
@@ -552,6 +554,8 @@ class CoupledStepper:
                       f'{str(exc).splitlines()[0] if str(exc) else ""}); using the NumPy path',
                       RuntimeWarning, stacklevel=3)
         self.kernel = 'numpy'
+        if hasattr(self.guideway, 'compiled_remap'):
+            self.guideway.compiled_remap = False
         self._op_cache.clear()  # its entries hold the band parts, not the bands
 
     def _kernel_args(self, op, parts):
