@@ -74,6 +74,31 @@ def test_band_lu_solve_matches_lapack_dgbtrs_with_pivoting(kl, ku):
     np.testing.assert_allclose(x, expected, rtol=1e-11, atol=1e-12 * np.abs(expected).max())
 
 
+@pytest.mark.parametrize('kl, ku', [(4, 4), (2, 3), (1, 0)])
+def test_unpivoted_band_lu_solves_a_dominant_matrix_and_reports_its_growth(kl, ku):
+    n = 64
+    ab = rng.standard_normal((kl + ku + 1, n))
+    ab[ku] += 3.0 * (kl + ku + 1)  # diagonally dominant: no pivoting needed
+    ab_lapack = np.zeros((2 * kl + ku + 1, n))
+    ab_lapack[kl:] = ab
+    lu, piv, info = lapack.dgbtrf(ab_lapack, kl, ku)
+    b = rng.standard_normal(n)
+    expected, info = lapack.dgbtrs(lu, kl, ku, b, piv)
+    f = np.asfortranarray(ab)
+    growth = compiled.band_lu_factor(f, kl, ku)
+    assert 0.0 <= growth < 1.0
+    x = b.copy()
+    compiled.band_lu_solve(f, kl, ku, np.zeros(0, dtype=np.int32), x)
+    np.testing.assert_allclose(x, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
+    # a tiny pivot: large multipliers; a zero pivot: refused
+    small = np.asfortranarray(ab)
+    small[ku, 0] = 1e-9
+    assert compiled.band_lu_factor(small, kl, ku) > 1e6 or kl == 0
+    zero = np.asfortranarray(ab)
+    zero[ku, 0] = 0.0  # the first pivot is the first diagonal entry itself
+    assert compiled.band_lu_factor(zero, kl, ku) == -1.0
+
+
 def test_dense_solve_with_partial_pivoting_and_singular_matrix():
     J = rng.standard_normal((8, 8))
     J[0, 0] = 0.0  # needs a row swap
@@ -151,6 +176,23 @@ def test_compiled_step_reproduces_the_numpy_path(name):
         assert sb.n_currents_clipped > 0
     # one memory layout for every call: the kernel is compiled for one signature only
     assert len(compiled.advance.signatures) == 1, compiled.advance.signatures
+
+
+def test_the_kernel_solves_with_unpivoted_factors_only_where_they_are_accurate():
+    """Shanghai (bearings 3.2e10 N/m): every phase factored without pivoting, two thirds
+    of the LAPACK factors' size. Tongji (rigid bearings, 1e20 N/m): the multipliers grow,
+    so every phase keeps LAPACK's pivoted factors. Both kinds reproduce the NumPy path
+    (test_compiled_step_reproduces_the_numpy_path)."""
+    for sc, pivoted in ((BASE, False), (load_scenario('tongji_test_line'), True)):
+        st = _stepper(sc, 'numba')
+        for _ in range(120):
+            st.step()
+        gw = st.guideway
+        factors = [op.kernel_args[9:11] for op in st._op_cache.values()]
+        assert len(factors) >= 100
+        for lu, piv in factors:
+            assert (len(piv) > 0) == pivoted
+            assert lu.shape[0] == (2 * gw.kl + gw.ku + 1 if pivoted else gw.kl + gw.ku + 1)
 
 
 def test_contact_is_reported_the_same_way_by_both_kernels_and_reset_recovers():

@@ -128,7 +128,8 @@ def test_non_finite_outputs_are_detected(outputs):
 
 
 def test_non_finite_outputs_are_detected_in_every_field(outputs):
-    for name in ('irregularity', 'guideway_deflection'):
+    from maglev_sim_ros.core.stepper import StepOutputs
+    for name in StepOutputs.PER_MAGNET:
         arr = getattr(outputs, name)
         saved = arr[7]
         try:
@@ -158,9 +159,9 @@ def test_serialized_step_messages_are_the_step_messages_on_the_wire():
         expected = objs.fill(out, stamp_ns)
         assert [key for key, _ in pairs] == [key for key, _ in expected] == list(m.STATE_TOPICS)
         for (key, data), (_, msg) in zip(pairs, expected):
-            assert isinstance(data, bytes)
-            assert deserialize_message(data, type(msg)) == msg, key
-        clock = deserialize_message(wire.fill_clock(stamp_ns + 7), type(objs.clock))
+            assert isinstance(data, bytearray)  # publish_raw takes it as it is
+            assert deserialize_message(bytes(data), type(msg)) == msg, key
+        clock = deserialize_message(bytes(wire.fill_clock(stamp_ns + 7)), type(objs.clock))
         assert clock == objs.fill_clock(stamp_ns + 7)
 
 

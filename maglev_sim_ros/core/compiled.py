@@ -9,12 +9,14 @@ step after the guideway operator is known, in one compiled call:
    as :class:`~maglev_sim_ros.core.guideway_base.BandParts`: templates shared by every
    configuration plus a few hundred corrections, so that a step reads ~10 kB of them
    instead of 144 kB of bands) and its solve with the LU factors of the effective matrix
-   (LAPACK ``dgbtrf`` layout and pivots, solved as ``dgbtrs`` does);
+   (:func:`band_lu_factor`'s, without pivoting, or LAPACK ``dgbtrf``'s, solved as
+   ``dgbtrs`` does);
 2. the vehicle's history and free response (dense, 18 or 10 DOFs);
 3. Newton's method on the eight magnet forces, the force law and the built-in control
    law included (linear Eq. 5 or nonlinear Eq. 3, current limits, the affine shortcut);
-4. the checks (non-finite values, contact), the Newmark update of both states into the
-   spare buffers and the per-magnet outputs.
+4. the checks (non-finite values, contact), the guideway's new state by a second solve
+   with the magnet forces, the Newmark update of both states into the spare buffers and
+   the per-magnet outputs.
 
 It is a transcription of the NumPy path in ``stepper.py``, which stays the reference:
 ``test_compiled.py`` runs both on the same scenarios and requires the same outputs to
@@ -152,19 +154,57 @@ def remap_state(u, v, a, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_old, V_old, 
 
 
 @_jit
+def band_lu_factor(ab, kl, ku):
+    """LU factors of a band matrix without pivoting, in place (``kl + ku + 1`` rows, LAPACK's
+    band layout: ``U`` on and above row ``ku``, ``L``'s multipliers below).
+
+    Returns the largest multiplier ``|l|``, the growth a caller compares with
+    :data:`MAX_MULTIPLIER`; -1 for a zero or non-finite pivot. The guideway's effective
+    matrix is usually dominated by ``a0 M`` (symmetric positive definite), which needs no
+    pivoting: its multipliers stay below 3.5 in the Shanghai scenarios (moving frame with
+    and without joints, land-fixed; measured), and the factors keep only ``ku``
+    superdiagonals where partial pivoting's need ``kl + ku``, a third less to read every
+    step. A penalty-stiff bearing breaks that: the Tongji line's rigid supports (``k_b =
+    1e20`` N/m) give multipliers of 10^3 to 10^4, and solutions 1e-8 off LAPACK's.
+    """
+    n = ab.shape[1]
+    big = 0.0
+    for j in range(n):
+        p = ab[ku, j]
+        if p == 0.0 or not math.isfinite(p):
+            return -1.0
+        for i in range(1, min(kl, n - 1 - j) + 1):
+            m = ab[ku + i, j] / p
+            ab[ku + i, j] = m
+            big = max(big, abs(m))
+            for c in range(1, min(ku, n - 1 - j) + 1):  # row j + i -= m row j
+                ab[ku + i - c, j + c] -= m * ab[ku - c, j + c]
+    return big
+
+
+#: largest multiplier :func:`band_lu_factor`'s factors are used with (their solutions then
+#: agree with LAPACK's pivoted ones to ~1e-12); beyond it the caller keeps LAPACK's
+MAX_MULTIPLIER = 10.0
+
+
+@_jit
 def band_lu_solve(lu, kl, ku, piv, b):
-    """Solve ``A x = b`` in place with ``dgbtrf``'s factors ``lu`` (``2 kl + ku + 1`` rows)
-    and 0-based pivots ``piv`` (SciPy's), the way ``dgbtrs`` does without transposing."""
+    """Solve ``A x = b`` in place with LU factors in band storage: ``dgbtrf``'s (``2 kl +
+    ku + 1`` rows) with its 0-based pivots ``piv`` (SciPy's), solved the way ``dgbtrs``
+    does without transposing; or :func:`band_lu_factor`'s (``kl + ku + 1`` rows) with an
+    empty ``piv``."""
     n = b.shape[0]
-    kv = kl + ku
+    kv = lu.shape[0] - kl - 1  # superdiagonals of U
+    pivoted = piv.shape[0] > 0
     if kl > 0:
         for j in range(n - 1):
             lm = min(kl, n - j - 1)
-            p = piv[j]
-            if p != j:
-                t = b[p]
-                b[p] = b[j]
-                b[j] = t
+            if pivoted:
+                p = piv[j]
+                if p != j:
+                    t = b[p]
+                    b[p] = b[j]
+                    b[j] = t
             bj = b[j]
             if bj != 0.0:
                 for i in range(1, lm + 1):
@@ -267,7 +307,7 @@ def _magnet_law(mag, h, yd, ydd, currents, use_currents, i_out, clipped, Fh, dF_
 @_jit
 def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, work, ints,
             gap, defl, gap_rate, vel, acc, cur, force,
-            TM, TC, TK, runs, crows, ccols, cvals, kl, ku, lu, piv, Xn, Fg, idx, vals, riv,
+            TM, TC, TK, runs, crows, ccols, cvals, kl, ku, lu, piv, Fg, idx, vals, riv,
             rvv, riu, rvu,
             u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1,
             z, dz, V1, currents, use_currents, F):
@@ -278,13 +318,12 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     output arrays), what is fixed for a guideway configuration, the states, the step's
     inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (``M``, ``C``,
     ``K`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``runs`` and corrections
-    ``crows``, ``ccols``, ``cvals``; ``lu``, ``piv``; ``Xn``, ``Fg``; rows ``idx``, ``vals``;
-    rate rows ``riv``, ``rvv``, ``riu``, ``rvu``), the states at the step's start (``u``,
-    ``ud``, ``udd`` in the step's coordinates; ``q``, ``qd``, ``qdd``), the vehicle's
-    matrices, the
-    irregularity ``z`` (m) and its slope ``dz`` under the magnets at the step's end, the
-    speed ``V1`` (m/s) there, the given currents (A) if ``use_currents``, and the forces
-    ``F`` (N) of the last step as Newton's start.
+    ``crows``, ``ccols``, ``cvals``; ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
+    ``idx``, ``vals``; rate rows ``riv``, ``rvv``, ``riu``, ``rvu``), the states at the
+    step's start (``u``, ``ud``, ``udd`` in the step's coordinates; ``q``, ``qd``,
+    ``qdd``), the vehicle's matrices, the irregularity ``z`` (m) and its slope ``dz`` under
+    the magnets at the step's end, the speed ``V1`` (m/s) there, the given currents (A) if
+    ``use_currents``, and the forces ``F`` (N) of the last step as Newton's start.
 
     Writes the new states into ``u1, ud1, udd1, q1, qd1, qdd1``, the new forces into
     ``F`` and, on success only, the per-magnet outputs; ``t`` (``2 n``), ``x0`` and ``work``
@@ -428,13 +467,16 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
         qdd1[i] = a0 * (s - q[i]) - a2 * qd[i] - a3 * qdd[i]
         qd1[i] = qd[i] + a6 * qdd[i] + a7 * qdd1[i]
         total += s
+    # u1 = x0 + S^-1 N F: a second solve (the factors are in cache now), which costs what
+    # reading a stored S^-1 N (n x 8) would and keeps the cached operator a third smaller
     for i in range(n):
-        u1[i] = x0[i]
-    for k in range(nm):  # column by column: Xn is Fortran-ordered (LAPACK's output)
-        col = Xn[:, k]
-        Fk = F[k]
-        for i in range(n):
-            u1[i] += col[i] * Fk
+        u1[i] = 0.0
+    for k in range(nm):
+        for p in range(idx.shape[1]):
+            u1[idx[k, p]] += vals[k, p] * F[k]
+    band_lu_solve(lu, kl, ku, piv, u1)
+    for i in range(n):
+        u1[i] += x0[i]
     for i in range(n):
         udd1[i] = a0 * (u1[i] - u[i]) - a2 * ud[i] - a3 * udd[i]
         ud1[i] = ud[i] + a6 * udd[i] + a7 * udd1[i]

@@ -78,13 +78,15 @@ KERNELS = ('auto', 'numba', 'numpy')
 class GuidewayOperator(NamedTuple):
     """What one step needs of the guideway at one configuration (see ``_guideway_operator``).
 
-    ``M, C, K``: band storage (``K`` may be ``None`` in a cache entry without alpha_f; all
-    three ``None`` in a cache entry of the compiled kernel, which reads the guideway's
-    :class:`~.guideway_base.BandParts` through ``kernel_args`` instead);
+    ``M, C, K``: band storage (``K`` may be ``None`` in a cache entry without alpha_f);
     ``lu, piv``: LU of the effective matrix ``S``; ``Xn = S^-1 N`` (n x 8, m/N) and
     ``Fg = N^T S^-1 N`` (8 x 8, m/N); ``idx, vals``: the rows under the magnets;
     ``rate_rows``: :meth:`GuidewayModel.rate_rows` under the magnets; ``mid_rows``:
     :meth:`GuidewayModel.midspan_rows` (or None).
+
+    A cache entry of the compiled kernel keeps only what :func:`compiled.advance` reads
+    (``kernel_args``: the guideway's :class:`~.guideway_base.BandParts`, its own factors
+    of ``S``, ``Fg`` and the rows); its ``M, C, K, lu, piv, Xn`` are ``None``.
     """
 
     M: np.ndarray
@@ -144,18 +146,21 @@ class StepOutputs:
     (rad/s^2). ``midspan_displacement`` (m, down +) of the span under the car-body centre.
     ``t`` (s), ``position`` (m, car-body centre along the line), ``speed`` (m/s),
     ``longitudinal_acceleration`` (m/s^2). ``currents_clipped``: entries clipped this step.
+    ``per_magnet``: the eight per-magnet arrays as the rows of one array (in the order of
+    :attr:`PER_MAGNET`), so that a check of them all is one reduction.
     """
 
-    __slots__ = ('t', 'position', 'speed', 'longitudinal_acceleration', 'gap', 'gap_rate',
-                 'magnet_velocity', 'magnet_acceleration', 'current', 'force',
-                 'guideway_deflection', 'irregularity', 'car_body_bounce', 'car_body_pitch',
-                 'car_body_acceleration', 'car_body_pitch_acceleration',
-                 'midspan_displacement', 'currents_clipped', 'newton_iterations')
+    PER_MAGNET = ('gap', 'gap_rate', 'magnet_velocity', 'magnet_acceleration', 'current',
+                  'force', 'guideway_deflection', 'irregularity')
+    __slots__ = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
+                 'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
+                 'midspan_displacement', 'currents_clipped', 'newton_iterations',
+                 'per_magnet') + PER_MAGNET
 
     def __init__(self):
-        for name in ('gap', 'gap_rate', 'magnet_velocity', 'magnet_acceleration', 'current',
-                     'force', 'guideway_deflection', 'irregularity'):
-            setattr(self, name, np.zeros(N_MAGNETS))
+        self.per_magnet = np.zeros((len(self.PER_MAGNET), N_MAGNETS))
+        for name, row in zip(self.PER_MAGNET, self.per_magnet):
+            setattr(self, name, row)
         for name in ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
                      'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
                      'midspan_displacement'):
@@ -167,6 +172,8 @@ class StepOutputs:
         """A copy as plain Python values (lists for the per-magnet arrays)."""
         out = {}
         for name in self.__slots__:
+            if name == 'per_magnet':
+                continue
             v = getattr(self, name)
             out[name] = v.tolist() if isinstance(v, np.ndarray) else v
         return out
@@ -254,6 +261,8 @@ class CoupledStepper:
         self._cols = np.arange(N_MAGNETS)[:, None]
         self._ab = np.zeros((2 * kl + ku + 1, n), order='F')
         self._const_lu = None
+        self._const_factors = None  # the compiled kernel's factors of constant matrices
+        self._no_pivots = np.zeros(0, dtype=np.int32)
         self._op_cache: dict = {}
         self._gw_tmp, self._gw_hist = np.zeros(n), np.zeros(n)
         self.n_operator_reuses = 0
@@ -558,13 +567,43 @@ class CoupledStepper:
             self.guideway.compiled_remap = False
         self._op_cache.clear()  # its entries hold the band parts, not the bands
 
-    def _kernel_args(self, op, parts):
+    def _kernel_args(self, op, parts, factors):
         """``op`` with its arguments of :func:`compiled.advance` attached, the matrices
-        given by the guideway's :class:`~.guideway_base.BandParts` ``parts``."""
+        given by the guideway's :class:`~.guideway_base.BandParts` ``parts`` and the
+        effective matrix by ``factors`` (:meth:`_compiled_factors`)."""
         gw = self.guideway
         return op._replace(kernel_args=(
             *parts.templates, parts.runs, parts.rows, parts.cols, parts.values, gw.kl, gw.ku,
-            op.lu, op.piv, op.Xn, op.Fg, op.idx, op.vals, *op.rate_rows))
+            *factors, op.Fg, op.idx, op.vals, *op.rate_rows))
+
+    #: how closely the unpivoted factors' ``S^-1 N`` must match LAPACK's (relative)
+    factor_check_tol = 1e-10
+
+    def _compiled_factors(self, M, C, K, lu, piv, N, Xn):
+        """``(lu, piv)`` the kernel solves with: the effective matrix factored without
+        pivoting (:func:`compiled.band_lu_factor`, ``kl + ku + 1`` rows, empty ``piv``),
+        if its multipliers stay below :data:`compiled.MAX_MULTIPLIER` and its response to
+        the magnet forces ``S^-1 N`` matches LAPACK's ``Xn`` to :attr:`factor_check_tol`;
+        else LAPACK's partially pivoted ``lu, piv``. Matrices that never change are
+        factored once."""
+        if self._const_lu is not None and self._const_factors is not None:
+            return self._const_factors
+        gw = self.guideway
+        S = np.array(self._effective(M, C, K), order='F')
+        growth = compiled.band_lu_factor(S, gw.kl, gw.ku)
+        ok = 0.0 <= growth <= compiled.MAX_MULTIPLIER
+        if ok:
+            X = np.array(N, order='F')
+            for k in range(X.shape[1]):
+                compiled.band_lu_solve(S, gw.kl, gw.ku, self._no_pivots, X[:, k])
+            ok = np.abs(X - Xn).max() <= self.factor_check_tol * np.abs(Xn).max()
+        if ok:
+            out = (S, self._no_pivots)
+        else:
+            out = (np.asfortranarray(lu), np.ascontiguousarray(piv, dtype=np.int32))
+        if self._const_lu is not None:
+            self._const_factors = out
+        return out
 
     def _advance_compiled(self, op, z, X1, t1, s1, V1, A, s_comp, currents, n_given) -> None:
         """The rest of :meth:`step` in one compiled call (:func:`compiled.advance`)."""
@@ -683,16 +722,16 @@ class CoupledStepper:
         Fg = np.einsum('kp,kpj->kj', vals, Xn[idx, :])
         entry = GuidewayOperator(M, C, K, lu, piv, Xn, Fg, idx, vals,
                                  gw.rate_rows(self.offsets), gw.midspan_rows())
-        parts = None
+        parts = factors = None
         if self.kernel == 'numba':
-            # one memory layout for every call, so the kernel is compiled once: LAPACK's
-            # outputs in Fortran order, the rest C-ordered (the band parts already are)
+            # one memory layout for every call, so the kernel is compiled once: factors in
+            # Fortran order, the rest C-ordered (the band parts already are)
             c = np.ascontiguousarray
-            entry = entry._replace(
-                lu=np.asfortranarray(lu), Xn=np.asfortranarray(Xn), idx=c(idx), vals=c(vals),
-                rate_rows=tuple(c(a) for a in entry.rate_rows))
+            entry = entry._replace(idx=c(idx), vals=c(vals),
+                                   rate_rows=tuple(c(a) for a in entry.rate_rows))
             parts = gw.band_parts()
-            entry = self._kernel_args(entry, parts)
+            factors = self._compiled_factors(M, C, K, lu, piv, N, Xn)
+            entry = self._kernel_args(entry, parts, factors)
         if key is not None:
             if len(self._op_cache) >= self.operator_cache_size:
                 del self._op_cache[next(iter(self._op_cache))]  # oldest first
@@ -701,8 +740,9 @@ class CoupledStepper:
                 idx=idx.copy(), vals=vals.copy(),
                 rate_rows=tuple(a.copy() for a in entry.rate_rows),
                 mid_rows=None if mid is None else (mid[0].copy(), mid[1].copy()))
-            if self.kernel == 'numba':  # the kernel reads the band parts, not the bands
-                kept = self._kernel_args(kept._replace(M=None, C=None, K=None), parts)
+            if self.kernel == 'numba':  # the kernel reads the band parts and its factors
+                kept = self._kernel_args(kept._replace(M=None, C=None, K=None, lu=None,
+                                                       piv=None, Xn=None), parts, factors)
             else:  # BLAS dgbmv takes Fortran order as is (it copies a C-ordered band)
                 kept = kept._replace(M=np.array(M, order='F'), C=np.array(C, order='F'),
                                      K=np.array(K, order='F') if self.alpha_f else None)

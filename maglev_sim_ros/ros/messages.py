@@ -149,9 +149,10 @@ class SerializedStepMessages:
     is serialized once, at construction, from a :class:`StepMessages` template whose
     values are distinct sentinels; the byte offsets of the stamp and of every value are
     found from the sentinels, and each step writes the new values into those places
-    (float64 views into the buffer) and hands the bytes to ``Publisher.publish``, which
-    publishes serialized messages as they are. A subscriber receives exactly what
-    :meth:`StepMessages.fill` would have sent (the unit tests deserialize and compare).
+    (float64 views into the buffer) and hands the buffer to the publisher's
+    ``publish_raw``, which publishes serialized messages as they are. A subscriber
+    receives exactly what :meth:`StepMessages.fill` would have sent (the unit tests
+    deserialize and compare).
     """
 
     _STAMP = struct.Struct('<iI')
@@ -241,14 +242,15 @@ class SerializedStepMessages:
         for buf, at in self._stamps:
             pack(buf, at, sec, nsec)
 
-    def fill_clock(self, stamp_ns: int) -> bytes:
-        """Only the serialized ``clock`` message, at ``stamp_ns``."""
+    def fill_clock(self, stamp_ns: int) -> bytearray:
+        """Only the serialized ``clock`` message, at ``stamp_ns`` (refilled by the next call)."""
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
         self._STAMP.pack_into(self._clock_buf, self._clock_at, sec, nsec)
-        return bytes(self._clock_buf)
+        return self._clock_buf
 
     def fill(self, out, stamp_ns: int):
-        """Like :meth:`StepMessages.fill`, but ``[(key, serialized bytes), ...]``."""
+        """Like :meth:`StepMessages.fill`, but ``[(key, serialized bytearray), ...]``: the
+        same list and buffers every call, refilled in place (copy what you keep)."""
         self._set_stamp(stamp_ns)
         self._gap[:] = out.gap
         self._gap_rate[:] = out.gap_rate
@@ -265,7 +267,7 @@ class SerializedStepMessages:
         self._mid[0] = out.midspan_displacement
         self._pos[0] = out.position
         self._speed[0] = out.speed
-        return [(k, bytes(b)) for k, b in self._order]
+        return self._order
 
 
 _SCALARS = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_acceleration',
@@ -280,20 +282,16 @@ def outputs_finite(out) -> bool:
     One sum over everything: NaN or infinity anywhere makes it non-finite (so would values
     near 1e308, which are a diverged state anyway).
     """
-    arrays = (out.gap, out.gap_rate, out.magnet_velocity, out.magnet_acceleration,
-              out.current, out.force, out.guideway_deflection, out.irregularity)
-    try:  # one copy into a scratch buffer and one sum: a quarter of a sum per array
-        values = np.concatenate(arrays, out=_FINITE_SCRATCH)
-    except ValueError:  # other lengths than N_MAGNETS
-        values = np.concatenate(arrays)
+    values = getattr(out, 'per_magnet', None)  # the core's StepOutputs: one array
+    if values is None:
+        values = np.concatenate([getattr(out, name) for name in _ARRAYS])
     total = (out.t + out.position + out.speed + out.longitudinal_acceleration
              + out.car_body_acceleration + out.car_body_pitch_acceleration
              + out.midspan_displacement)
-    return math.isfinite(_add_reduce(values) + total)
+    return math.isfinite(_add_reduce(values, None) + total)
 
 
 _add_reduce = np.add.reduce  # ndarray.sum without its Python-level wrapper
-_FINITE_SCRATCH = np.empty(len(_ARRAYS) * N_MAGNETS)
 
 
 # ---------------------------------------------------------------------------- commands

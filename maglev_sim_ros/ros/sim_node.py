@@ -131,6 +131,7 @@ class MaglevSimNode(Node):
             self._topic_names[key] = self._pubs[key].topic_name
         self._pubs['diagnostics'] = self.create_publisher(DiagnosticArray, 'diagnostics',
                                                           RELIABLE)
+        self._publish_raw = {k: _raw_publish(p) for k, p in self._pubs.items()}
         self._topic_names['diagnostics'] = self._pubs['diagnostics'].topic_name
         self._sub_cmd = self.create_subscription(
             Float64MultiArray, 'commands', self._on_command, command_qos(st.mode))
@@ -177,8 +178,16 @@ class MaglevSimNode(Node):
 
     # ------------------------------------------------------------------ publishing
     def emit(self, key: str, msg, stamp_ns: int) -> None:
-        """The one publishing path: every outgoing message goes through here."""
-        self._pubs[key].publish(msg)
+        """The one publishing path: every outgoing message goes through here.
+
+        ``msg`` is a message object, or (state topics, no tap attached) its serialized
+        form in a ``bytearray`` (:class:`.messages.SerializedStepMessages`), which goes
+        straight to the publisher's ``publish_raw``.
+        """
+        if msg.__class__ is bytearray:
+            self._publish_raw[key](msg)
+        else:
+            self._pubs[key].publish(msg)
         for tap in self.taps:
             tap(self._topic_names[key], msg, stamp_ns)
 
@@ -606,7 +615,7 @@ class MaglevSimNode(Node):
         n_end = st.n_steps
         waiter = self._waiter
         self._t_start = t_start = time.perf_counter()
-        while rclpy.ok():
+        while True:  # ends at the duration, or when housekeeping finds ROS shut down
             st = self.settings
             now = time.perf_counter()
             if now >= self._next_housekeeping:
@@ -682,6 +691,17 @@ class MaglevSimNode(Node):
             out['p99_lateness_ms'] = float(np.percentile(lat, 99) * 1e3)
             out['drift_ms'] = float(lat[-1] * 1e3)
         return out
+
+
+def _raw_publish(pub):
+    """``pub``'s publish of a serialized message (``bytes`` or ``bytearray``), called
+    directly: ``Publisher.publish`` checks the type and takes the handle's lock on every
+    call, half the cost of publishing a small message, and this loop neither destroys a
+    publisher while it runs nor publishes from another thread."""
+    raw = getattr(getattr(pub, 'handle', None), 'publish_raw', None)
+    if raw is None:  # an rclpy without it: the public path, which wants bytes
+        return lambda data: pub.publish(bytes(data))
+    return raw
 
 
 _min_reduce = np.minimum.reduce  # ndarray.min/max without their Python-level wrappers
