@@ -156,7 +156,9 @@ def remap_state(u, v, a, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_old, V_old, 
 @_jit
 def band_lu_factor(ab, kl, ku):
     """LU factors of a band matrix without pivoting, in place (``kl + ku + 1`` rows, LAPACK's
-    band layout: ``U`` on and above row ``ku``, ``L``'s multipliers below).
+    band layout: ``U`` on and above row ``ku``, ``L``'s multipliers below), with the
+    *reciprocals* of ``U``'s diagonal in row ``ku`` (a solve multiplies: a division's
+    latency on the back substitution's chain of dependences cost a fifth of the step).
 
     Returns the largest multiplier ``|l|``, the growth a caller compares with
     :data:`MAX_MULTIPLIER`; -1 for a zero or non-finite pivot. The guideway's effective
@@ -179,6 +181,7 @@ def band_lu_factor(ab, kl, ku):
             big = max(big, abs(m))
             for c in range(1, min(ku, n - 1 - j) + 1):  # row j + i -= m row j
                 ab[ku + i - c, j + c] -= m * ab[ku - c, j + c]
+        ab[ku, j] = 1.0 / p  # not read again by the elimination
     return big
 
 
@@ -188,16 +191,19 @@ MAX_MULTIPLIER = 10.0
 
 
 @_jit
-def band_lu_solve(lu, kl, ku, piv, b):
+def band_lu_solve(lu, kl, ku, piv, b, first=0):
     """Solve ``A x = b`` in place with LU factors in band storage: ``dgbtrf``'s (``2 kl +
     ku + 1`` rows) with its 0-based pivots ``piv`` (SciPy's), solved the way ``dgbtrs``
-    does without transposing; or :func:`band_lu_factor`'s (``kl + ku + 1`` rows) with an
-    empty ``piv``."""
+    does without transposing; or :func:`band_lu_factor`'s (``kl + ku + 1`` rows, inverted
+    diagonal) with an empty ``piv``. With the latter, ``first`` may say that ``b`` is
+    zero before that row, where the forward pass then starts."""
     n = b.shape[0]
     kv = lu.shape[0] - kl - 1  # superdiagonals of U
     pivoted = piv.shape[0] > 0
+    if pivoted:
+        first = 0
     if kl > 0:
-        for j in range(n - 1):
+        for j in range(first, n - 1):
             lm = min(kl, n - j - 1)
             if pivoted:
                 p = piv[j]
@@ -210,7 +216,10 @@ def band_lu_solve(lu, kl, ku, piv, b):
                 for i in range(1, lm + 1):
                     b[j + i] -= lu[kv + i, j] * bj
     for j in range(n - 1, -1, -1):
-        b[j] /= lu[kv, j]
+        if pivoted:
+            b[j] /= lu[kv, j]
+        else:
+            b[j] *= lu[kv, j]
         bj = b[j]
         if bj != 0.0:
             for i in range(max(0, j - kv), j):
@@ -306,9 +315,9 @@ def _magnet_law(mag, h, yd, ydd, currents, use_currents, i_out, clipped, Fh, dF_
 
 @_jit
 def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, work, ints,
-            gap, defl, gap_rate, vel, acc, cur, force,
+            gap, defl, gap_rate, vel, acc, cur, force, mid,
             TM, TC, TK, runs, crows, ccols, cvals, kl, ku, lu, piv, Fg, idx, vals, riv,
-            rvv, riu, rvu,
+            rvv, riu, rvu, mid_idx, mid_vals,
             u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1,
             z, dz, V1, currents, use_currents, F):
     """One step after the guideway operator is known; see the module docstring.
@@ -319,14 +328,16 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (``M``, ``C``,
     ``K`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``runs`` and corrections
     ``crows``, ``ccols``, ``cvals``; ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
-    ``idx``, ``vals``; rate rows ``riv``, ``rvv``, ``riu``, ``rvu``), the states at the
+    ``idx``, ``vals``; rate rows ``riv``, ``rvv``, ``riu``, ``rvu``; mid-span row
+    ``mid_idx``, ``mid_vals``, may be empty), the states at the
     step's start (``u``, ``ud``, ``udd`` in the step's coordinates; ``q``, ``qd``,
     ``qdd``), the vehicle's matrices, the irregularity ``z`` (m) and its slope ``dz`` under
     the magnets at the step's end, the speed ``V1`` (m/s) there, the given currents (A) if
     ``use_currents``, and the forces ``F`` (N) of the last step as Newton's start.
 
     Writes the new states into ``u1, ud1, udd1, q1, qd1, qdd1``, the new forces into
-    ``F`` and, on success only, the per-magnet outputs; ``t`` (``2 n``), ``x0`` and ``work``
+    ``F`` and, on success only, the per-magnet outputs and the mid-span displacement
+    ``mid[0]`` (m; left alone if the mid-span row is empty); ``t`` (``2 n``), ``x0`` and ``work``
     (:func:`work_size`) are scratch, ``x0`` left holding the free response. ``ints``
     receives ``[status, iterations, clipped currents, unconverged, magnet of the smallest
     gap]``; on a status other than ``OK`` the new states are not valid (the caller
@@ -469,12 +480,15 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
         total += s
     # u1 = x0 + S^-1 N F: a second solve (the factors are in cache now), which costs what
     # reading a stored S^-1 N (n x 8) would and keeps the cached operator a third smaller
+    first = n
     for i in range(n):
         u1[i] = 0.0
     for k in range(nm):
         for p in range(idx.shape[1]):
-            u1[idx[k, p]] += vals[k, p] * F[k]
-    band_lu_solve(lu, kl, ku, piv, u1)
+            if vals[k, p] != 0.0:  # (a row's unused entries: index 0, weight 0)
+                u1[idx[k, p]] += vals[k, p] * F[k]
+                first = min(first, idx[k, p])
+    band_lu_solve(lu, kl, ku, piv, u1, first)
     for i in range(n):
         u1[i] += x0[i]
     for i in range(n):
@@ -499,4 +513,9 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
         vel[k] = qd1[d]
         acc[k] = qdd1[d]
         force[k] = F[k]
+    if mid_idx.shape[0] > 0:
+        s = 0.0
+        for p in range(mid_idx.shape[0]):
+            s += mid_vals[p] * u1[mid_idx[p]]
+        mid[0] = s
     ints[0] = OK

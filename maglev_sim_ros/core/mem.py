@@ -460,8 +460,6 @@ class MovingFrameGuideway(GuidewayModel):
 
     def set_motion(self, s, V, A=0.0):
         """Move to car-body position ``s`` (m), speed ``V`` (m/s), acceleration ``A`` (m/s^2)."""
-        if self.s is not None:
-            self._state_kin_prev = (self.s, self.V, self.A)
         self.s, self.V, self.A = float(s), float(V), float(A)
         F, xi, j_min = self._joint_geometry(self.s)
         self._F, self._xi, self._jmin = F, xi, j_min
@@ -469,8 +467,12 @@ class MovingFrameGuideway(GuidewayModel):
         if n0 != self._layout_key:
             self._set_layout(n0)
         if self._state_kin is None:
-            self._state_kin = (self.s, self.V, self.A)
+            self._state_kin = self._kinematics()
         self._dirty = True
+
+    def _kinematics(self):
+        """The current motion and its joint geometry: ``(s, V, A, F, xi, j_min)``."""
+        return self.s, self.V, self.A, self._F, self._xi, self._jmin
 
     def _update(self):
         self._base_matrices()
@@ -761,7 +763,7 @@ class MovingFrameGuideway(GuidewayModel):
     def start(self, s, V):
         """Begin at ``s``, ``V`` with no previous step: no remap until the next motion."""
         self.set_motion(s, V, 0.0)
-        self._state_kin = (self.s, self.V, self.A)
+        self._state_kin = self._kinematics()
 
     def max_speed(self, dt):
         """``1.2 h / dt`` (m/s): much faster, a joint crosses more than an element per step,
@@ -811,11 +813,10 @@ class MovingFrameGuideway(GuidewayModel):
         kind of remap (:meth:`_remap_plan`), with the coefficients as affine functions of
         where the joint is inside its patch.
         """
-        s_old, V_old, A_old = self._state_kin
-        self._state_kin = (self.s, self.V, self.A)
+        s_old, V_old, A_old, F_old, xi_old, jmin_old = self._state_kin
+        self._state_kin = self._kinematics()
         if not self.has_joints:
             return
-        F_old, xi_old, jmin_old = self._joint_geometry(s_old)
         n0_old = jmin_old * self.m + F_old
         if n0_old == self._layout_key and F_old == self._F:
             return

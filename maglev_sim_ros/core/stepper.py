@@ -422,7 +422,7 @@ class CoupledStepper:
         M, C, K, lu, piv, Xn, Fg, idx, vals = op[:9]
         self._rows = (idx, vals)
         self._rate_rows, self._mid_rows = op.rate_rows, op.mid_rows
-        X1 = s1 + self.offsets
+        X1 = None if self._smooth else s1 + self.offsets  # the magnets' land positions
         z = self._zeros8 if self._smooth else self.irregularity.z(X1)
         if self.kernel == 'numba':
             try:
@@ -548,11 +548,13 @@ class CoupledStepper:
         self._c_mdofs = np.ascontiguousarray(self.mdofs, dtype=np.int64)
         self._spare_v = (np.zeros(nv), np.zeros(nv), np.zeros(nv))
         o = self.out
+        self._c_mid = np.zeros(1)
         self._c_fixed = (coef, mag, self.newton_max_iter, self._c_t, self._c_x0, self._Mv,
                          self._Cv, self._Kv, self._gv, self._Sv_inv, self._SvB, self._Fv,
                          self._c_mdofs, self._c_work, self._c_ints, o.gap,
                          o.guideway_deflection, o.gap_rate, o.magnet_velocity,
-                         o.magnet_acceleration, o.current, o.force)
+                         o.magnet_acceleration, o.current, o.force, self._c_mid)
+        self._c_no_mid = (np.zeros(0, dtype=np.int64), np.zeros(0))
 
     def _fall_back_to_numpy(self, exc) -> None:
         """An installed Numba that cannot compile the kernel (a version this code does not
@@ -572,9 +574,12 @@ class CoupledStepper:
         given by the guideway's :class:`~.guideway_base.BandParts` ``parts`` and the
         effective matrix by ``factors`` (:meth:`_compiled_factors`)."""
         gw = self.guideway
+        mid = self._c_no_mid if op.mid_rows is None else (
+            np.ascontiguousarray(op.mid_rows[0], dtype=np.int64),
+            np.ascontiguousarray(op.mid_rows[1], dtype=float))
         return op._replace(kernel_args=(
             *parts.templates, parts.runs, parts.rows, parts.cols, parts.values, gw.kl, gw.ku,
-            *factors, op.Fg, op.idx, op.vals, *op.rate_rows))
+            *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid))
 
     #: how closely the unpivoted factors' ``S^-1 N`` must match LAPACK's (relative)
     factor_check_tol = 1e-10
@@ -645,7 +650,8 @@ class CoupledStepper:
         self.n_newton_iterations += int(ints[1])
         self.n_newton_unconverged += int(ints[3])
         o.irregularity[:] = z
-        self._fill_scalar_outputs(n_clip, int(ints[1]))
+        self._fill_scalar_outputs(n_clip, int(ints[1]),
+                                  None if op.mid_rows is None else float(self._c_mid[0]))
 
     def _effective(self, M, C, K):
         """Effective matrix of the step, dense or band storage alike."""
@@ -772,16 +778,18 @@ class CoupledStepper:
         o.force[:] = F
         self._fill_scalar_outputs(n_clipped, iterations)
 
-    def _fill_scalar_outputs(self, n_clipped, iterations) -> None:
+    def _fill_scalar_outputs(self, n_clipped, iterations, midspan=None) -> None:
+        """The scalar outputs; ``midspan`` (m) if the caller has it already."""
         o = self.out
         o.t, o.position, o.speed, o.longitudinal_acceleration = self.t, self.s, self.V, self.A
         o.car_body_bounce, o.car_body_pitch = float(self.q[0]), float(self.q[1])
         o.car_body_acceleration = float(self.qdd[0])
         o.car_body_pitch_acceleration = float(self.qdd[1])
-        mid = self._mid_rows
-        o.midspan_displacement = float(
-            self.guideway.midspan_displacement(self.u) if mid is None
-            else mid[1] @ self.u[mid[0]])
+        if midspan is None:
+            mid = self._mid_rows
+            midspan = float(self.guideway.midspan_displacement(self.u) if mid is None
+                            else mid[1] @ self.u[mid[0]])
+        o.midspan_displacement = midspan
         o.currents_clipped = n_clipped
         o.newton_iterations = iterations
 
