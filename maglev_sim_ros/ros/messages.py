@@ -30,6 +30,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from ..core.stepper import StepOutputs
+
 N_MAGNETS = 8
 MAGNET_NAMES = tuple(f'magnet_{k}' for k in range(1, N_MAGNETS + 1))
 FEEDBACK_NAMES = (tuple(f'{m}/velocity' for m in MAGNET_NAMES)
@@ -270,10 +272,8 @@ class SerializedStepMessages:
         return self._order
 
 
-_SCALARS = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_acceleration',
-            'car_body_pitch_acceleration', 'midspan_displacement')
-_ARRAYS = ('gap', 'gap_rate', 'magnet_velocity', 'magnet_acceleration', 'current', 'force',
-           'guideway_deflection', 'irregularity')
+#: the per-magnet arrays of the core's outputs (``StepOutputs.per_magnet``'s rows)
+PER_MAGNET_OUTPUTS = StepOutputs.PER_MAGNET
 
 
 def outputs_finite(out) -> bool:
@@ -284,7 +284,7 @@ def outputs_finite(out) -> bool:
     """
     values = getattr(out, 'per_magnet', None)  # the core's StepOutputs: one array
     if values is None:
-        values = np.concatenate([getattr(out, name) for name in _ARRAYS])
+        values = np.concatenate([getattr(out, name) for name in PER_MAGNET_OUTPUTS])
     total = (out.t + out.position + out.speed + out.longitudinal_acceleration
              + out.car_body_acceleration + out.car_body_pitch_acceleration
              + out.midspan_displacement)

@@ -384,11 +384,14 @@ class MaglevSimNode(Node):
             gmax = float(_max_reduce(gap))
         if gmax > self._max_gap_seen:
             self._max_gap_seen = gmax
-        d = self._digest  # the arrays' bytes, read in place (no copies)
-        d.update(_contiguous(gap))
-        d.update(_contiguous(out.current))
-        d.update(_contiguous(out.force))
-        d.update(_contiguous(out.guideway_deflection))
+        # every per-magnet output's bytes, read in place: the core's StepOutputs keeps them
+        # in one array (anything else, array by array)
+        values = getattr(out, 'per_magnet', None)
+        if values is not None and values.flags.c_contiguous:
+            self._digest.update(values)
+        else:
+            for name in m.PER_MAGNET_OUTPUTS:
+                self._digest.update(_contiguous(getattr(out, name)))
 
     def _next_speed(self):
         v, target = self._speed_now, self._target_speed
