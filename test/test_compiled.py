@@ -99,6 +99,28 @@ def test_unpivoted_band_lu_solves_a_dominant_matrix_and_reports_its_growth(kl, k
     assert compiled.band_lu_factor(zero, kl, ku) == -1.0
 
 
+@pytest.mark.parametrize('n', [8, 9, 57, 1005])
+def test_unpivoted_solve_of_the_moving_frame_band_from_any_first_row(n):
+    """kl = ku = 4 takes a register-window substitution; it must solve like LAPACK for any
+    size and any first nonzero row of the right-hand side (the second solve's shortcut)."""
+    kl = ku = 4
+    ab = rng.standard_normal((kl + ku + 1, n))
+    ab[ku] += 30.0
+    ab_lapack = np.zeros((2 * kl + ku + 1, n))
+    ab_lapack[kl:] = ab
+    lu, piv, info = lapack.dgbtrf(ab_lapack, kl, ku)
+    f = np.asfortranarray(ab)
+    assert 0.0 <= compiled.band_lu_factor(f, kl, ku) < 1.0
+    for first in sorted({0, 3, n // 2, n - 5, n - 4, n - 2, n - 1}):
+        b = np.zeros(n)
+        b[first:] = rng.standard_normal(n - first)
+        expected, info = lapack.dgbtrs(lu, kl, ku, b, piv)
+        x = b.copy()
+        compiled.band_lu_solve(f, kl, ku, np.zeros(0, dtype=np.int32), x, first)
+        np.testing.assert_allclose(x, expected, rtol=0, atol=1e-13 * np.abs(expected).max(),
+                                   err_msg=f'first = {first}')
+
+
 def test_dense_solve_with_partial_pivoting_and_singular_matrix():
     J = rng.standard_normal((8, 8))
     J[0, 0] = 0.0  # needs a row swap

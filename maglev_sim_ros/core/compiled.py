@@ -191,6 +191,47 @@ MAX_MULTIPLIER = 10.0
 
 
 @_jit
+def _solve_unpivoted_44(lu, b, first):
+    """:func:`band_lu_solve` for unpivoted factors with ``kl = ku = 4`` (the moving frame
+    with joints), the same operations in the same order, with the four entries the
+    substitution is working on held in local variables: the loop above stores and reloads
+    each of them four times, and the chain of dependences through memory made the solve
+    three times slower (13 us for 1005 rows)."""
+    n = b.shape[0]
+    first = min(first, n - 4)  # (starting earlier only processes zeros)
+    # forward, unit lower triangle: w0..w3 are b[j..j+3] updated by the columns before j
+    w0, w1, w2, w3 = b[first], b[first + 1], b[first + 2], b[first + 3]
+    for j in range(first, n - 4):
+        b[j] = w0
+        bj = w0
+        w0 = w1 - lu[5, j] * bj
+        w1 = w2 - lu[6, j] * bj
+        w2 = w3 - lu[7, j] * bj
+        w3 = b[j + 4] - lu[8, j] * bj
+    b[n - 4], b[n - 3], b[n - 2], b[n - 1] = w0, w1, w2, w3
+    for j in range(n - 4, n - 1):  # the last four rows: the general loop
+        bj = b[j]
+        for i in range(1, n - j):
+            b[j + i] -= lu[4 + i, j] * bj
+    # backward, upper triangle with inverted diagonal: w0..w3 are b[j..j-3] updated by
+    # the columns after j
+    w0, w1, w2, w3 = b[n - 1], b[n - 2], b[n - 3], b[n - 4]
+    for j in range(n - 1, 3, -1):
+        bj = w0 * lu[4, j]
+        b[j] = bj
+        w0 = w1 - lu[3, j] * bj
+        w1 = w2 - lu[2, j] * bj
+        w2 = w3 - lu[1, j] * bj
+        w3 = b[j - 4] - lu[0, j] * bj
+    b[3], b[2], b[1], b[0] = w0, w1, w2, w3
+    for j in range(3, -1, -1):
+        b[j] *= lu[4, j]
+        bj = b[j]
+        for i in range(0, j):
+            b[i] -= lu[4 + i - j, j] * bj
+
+
+@_jit
 def band_lu_solve(lu, kl, ku, piv, b, first=0):
     """Solve ``A x = b`` in place with LU factors in band storage: ``dgbtrf``'s (``2 kl +
     ku + 1`` rows) with its 0-based pivots ``piv`` (SciPy's), solved the way ``dgbtrs``
@@ -200,6 +241,9 @@ def band_lu_solve(lu, kl, ku, piv, b, first=0):
     n = b.shape[0]
     kv = lu.shape[0] - kl - 1  # superdiagonals of U
     pivoted = piv.shape[0] > 0
+    if not pivoted and kl == 4 and kv == 4 and n >= 8:
+        _solve_unpivoted_44(lu, b, first)
+        return
     if pivoted:
         first = 0
     if kl > 0:
