@@ -185,7 +185,12 @@ class MaglevSimNode(Node):
         straight to the publisher's ``publish_raw``.
         """
         if msg.__class__ is bytearray:
-            self._publish_raw[key](msg)
+            try:
+                self._publish_raw[key](msg)
+            except TypeError:  # a binding that takes bytes only: copy from now on
+                send = self._publish_raw[key]
+                self._publish_raw[key] = lambda data: send(bytes(data))
+                self._publish_raw[key](msg)
         else:
             self._pubs[key].publish(msg)
         for tap in self.taps:
@@ -700,7 +705,9 @@ def _raw_publish(pub):
     """``pub``'s publish of a serialized message (``bytes`` or ``bytearray``), called
     directly: ``Publisher.publish`` checks the type and takes the handle's lock on every
     call, half the cost of publishing a small message, and this loop neither destroys a
-    publisher while it runs nor publishes from another thread."""
+    publisher while it runs nor publishes from another thread. The binding of the rclpy
+    pinned here (7.1.6) takes the ``bytearray`` as it is; one that wants ``bytes`` gets
+    a copy from the first refusal on (:meth:`MaglevSimNode.emit`)."""
     raw = getattr(getattr(pub, 'handle', None), 'publish_raw', None)
     if raw is None:  # an rclpy without it: the public path, which wants bytes
         return lambda data: pub.publish(bytes(data))
