@@ -281,6 +281,27 @@ def test_per_span_operator_reuse_survives_long_distances():
     assert st.s == pytest.approx(1.0e6 + 12.5 + n * sc.simulation.speed * 1e-3, abs=1e-9)
 
 
+def test_a_speed_change_neither_reuses_nor_evicts_the_constant_speed_operators():
+    """While the speed changes no configuration repeats: nothing is looked up or kept, so
+    the phases of the constant speed before survive, and caching resumes at the new one
+    (the moving frame's key is (node offset, joint place, V, A))."""
+    st = make_stepper(load_scenario('transrapid_shanghai'))
+    for _ in range(400):  # more than one span: every phase cached, then reused
+        st.step()
+    before = dict(st._op_cache)
+    reuses = st.n_operator_reuses
+    assert len(before) == 300 and reuses == 100
+    v = st.V
+    for _ in range(200):  # braking at 3 m/s^2
+        v -= 0.003
+        st.step(speed=v)
+    assert st.n_operator_reuses == reuses
+    assert st._op_cache == before
+    for _ in range(400):  # the new constant speed: its configurations are kept again
+        st.step()
+    assert sum(key[2] == st.V for key in st._op_cache) >= 300
+
+
 def test_non_finite_state_stops_the_stepper_with_a_specific_error():
     from maglev_sim_ros.core.stepper import NonFiniteStateError, SimulationError
     st = make_stepper(load_scenario('transrapid_shanghai'))

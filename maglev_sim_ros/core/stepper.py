@@ -418,7 +418,7 @@ class CoupledStepper:
         gw.set_motion(s1, V1, A)
         u, ud, udd = self.u, self.ud, self.udd
         gw.remap_state(u, ud, udd)  # in place: the previous state in this step's coordinates
-        op = self._guideway_operator()
+        op = self._guideway_operator(A == 0.0)
         M, C, K, lu, piv, Xn, Fg, idx, vals = op[:9]
         self._rows = (idx, vals)
         self._rate_rows, self._mid_rows = op.rate_rows, op.mid_rows
@@ -431,7 +431,7 @@ class CoupledStepper:
             except compiled.CompileError as exc:  # raised before the kernel runs at all
                 self._fall_back_to_numpy(exc)
                 if M is None:  # a cached entry of the compiled kernel: build it again
-                    op = self._guideway_operator()
+                    op = self._guideway_operator(A == 0.0)
                     M, C, K, lu, piv, Xn, Fg, idx, vals = op[:9]
         kl, ku = gw.kl, gw.ku
         x0 = self._guideway_history(M, C, K, u, ud, udd)
@@ -689,7 +689,7 @@ class CoupledStepper:
             _gbmv(n, n, kl, ku, -af, K, u, beta=1.0, y=r, overwrite_y=1)
         return r
 
-    def _guideway_operator(self):
+    def _guideway_operator(self, steady: bool = True):
         """The guideway's part of the step: matrices, LU of ``S``, ``S^-1 N`` and ``N^T S^-1 N``.
 
         Recomputed every step unless the guideway names its configuration
@@ -697,10 +697,12 @@ class CoupledStepper:
         bearings and joints repeat every span, so when the span is a whole number of steps
         the operator of each phase is computed once and reused (up to
         :attr:`operator_cache_size` phases, oldest dropped first). Matrices that never change
-        (land-fixed model) are factorised once.
+        (land-fixed model) are factorised once. While the speed changes (``steady`` False)
+        no configuration repeats, so nothing is looked up or kept: keeping them would only
+        cost copies and push the phases of a constant speed out of the cache.
         """
         gw = self.guideway
-        key = gw.configuration_key()
+        key = gw.configuration_key() if steady else None
         if key is not None:
             entry = self._op_cache.get(key)
             if entry is not None:
@@ -736,7 +738,11 @@ class CoupledStepper:
             entry = entry._replace(idx=c(idx), vals=c(vals),
                                    rate_rows=tuple(c(a) for a in entry.rate_rows))
             parts = gw.band_parts()
-            factors = self._compiled_factors(M, C, K, lu, piv, N, Xn)
+            # the unpivoted factors (faster to solve with, smaller to keep) are worth their
+            # own factorisation only for an operator that is kept or never changes
+            factors = (self._compiled_factors(M, C, K, lu, piv, N, Xn)
+                       if key is not None or self._const_lu is not None else
+                       (np.asfortranarray(lu), np.ascontiguousarray(piv, dtype=np.int32)))
             entry = self._kernel_args(entry, parts, factors)
         if key is not None:
             if len(self._op_cache) >= self.operator_cache_size:
