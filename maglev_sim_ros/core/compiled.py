@@ -79,15 +79,6 @@ def _jit(f):
 
 
 @_jit
-def _diagonal(r, ku, n):
-    """Band row ``r`` of an ``n x n`` matrix stored with ``ku`` superdiagonals: the offset
-    ``d = i - j`` of its diagonal, its first column ``j0`` and its length ``m``."""
-    d = r - ku
-    j0 = max(0, -d)
-    return d, j0, min(n, n - d) - j0
-
-
-@_jit
 def parts_matvec2_add(TA, TB, runs, kl, ku, x, z, y, alpha):
     """``y += alpha (A x + B z)`` for two matrices of one band shape given by their
     templates ``TA``, ``TB`` and the shared column ``runs``
@@ -157,8 +148,8 @@ def remap_state(u, v, a, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_old, V_old, 
 def band_lu_factor(ab, kl, ku):
     """LU factors of a band matrix without pivoting, in place (``kl + ku + 1`` rows, LAPACK's
     band layout: ``U`` on and above row ``ku``, ``L``'s multipliers below), with the
-    *reciprocals* of ``U``'s diagonal in row ``ku`` (a solve multiplies: a division's
-    latency on the back substitution's chain of dependences cost a fifth of the step).
+    *reciprocals* of ``U``'s diagonal in row ``ku`` (a solve then multiplies instead of
+    dividing on the back substitution's chain of dependences).
 
     Returns the largest multiplier ``|l|``, the growth a caller compares with
     :data:`MAX_MULTIPLIER`; -1 for a zero or non-finite pivot. The guideway's effective
@@ -194,9 +185,10 @@ MAX_MULTIPLIER = 10.0
 def _solve_unpivoted_44(lu, b, first):
     """:func:`band_lu_solve` for unpivoted factors with ``kl = ku = 4`` (the moving frame
     with joints), the same operations in the same order, with the four entries the
-    substitution is working on held in local variables: the loop above stores and reloads
-    each of them four times, and the chain of dependences through memory made the solve
-    three times slower (13 us for 1005 rows)."""
+    substitution is working on held in local variables: the general loop of
+    :func:`band_lu_solve` stores and reloads each of them four times, and its chain of
+    dependences through memory made the solve 2.5 times slower (13.6 us against 5.5 us
+    for 1005 rows, measured)."""
     n = b.shape[0]
     first = min(first, n - 4)  # (starting earlier only processes zeros)
     # forward, unit lower triangle: w0..w3 are b[j..j+3] updated by the columns before j
