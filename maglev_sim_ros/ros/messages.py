@@ -30,8 +30,6 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..core.stepper import StepOutputs
-
 N_MAGNETS = 8
 MAGNET_NAMES = tuple(f'magnet_{k}' for k in range(1, N_MAGNETS + 1))
 FEEDBACK_NAMES = (tuple(f'{m}/velocity' for m in MAGNET_NAMES)
@@ -272,23 +270,18 @@ class SerializedStepMessages:
         return self._order
 
 
-#: the per-magnet arrays of the core's outputs (``StepOutputs.per_magnet``'s rows)
-PER_MAGNET_OUTPUTS = StepOutputs.PER_MAGNET
-
-
 def outputs_finite(out) -> bool:
-    """True if every value a state message would carry is finite.
+    """True if every value a state message would carry is finite (``out``: the core's
+    :class:`~maglev_sim_ros.core.stepper.StepOutputs`).
 
-    One sum over everything: NaN or infinity anywhere makes it non-finite (so would values
-    near 1e308, which are a diverged state anyway).
+    One sum over everything (the per-magnet arrays are one array, ``per_magnet``): NaN or
+    infinity anywhere makes it non-finite (so would values near 1e308, which are a
+    diverged state anyway).
     """
-    values = getattr(out, 'per_magnet', None)  # the core's StepOutputs: one array
-    if values is None:
-        values = np.concatenate([getattr(out, name) for name in PER_MAGNET_OUTPUTS])
     total = (out.t + out.position + out.speed + out.longitudinal_acceleration
              + out.car_body_acceleration + out.car_body_pitch_acceleration
              + out.midspan_displacement)
-    return math.isfinite(_add_reduce(values, None) + total)
+    return math.isfinite(_add_reduce(out.per_magnet, None) + total)
 
 
 _add_reduce = np.add.reduce  # ndarray.sum without its Python-level wrapper

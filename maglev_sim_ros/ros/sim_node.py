@@ -389,14 +389,7 @@ class MaglevSimNode(Node):
             gmax = float(_max_reduce(gap))
         if gmax > self._max_gap_seen:
             self._max_gap_seen = gmax
-        # every per-magnet output's bytes, read in place: the core's StepOutputs keeps them
-        # in one array (anything else, array by array)
-        values = getattr(out, 'per_magnet', None)
-        if values is not None and values.flags.c_contiguous:
-            self._digest.update(values)
-        else:
-            for name in m.PER_MAGNET_OUTPUTS:
-                self._digest.update(_contiguous(getattr(out, name)))
+        self._digest.update(out.per_magnet)  # every per-magnet output, read in place
 
     def _next_speed(self):
         v, target = self._speed_now, self._target_speed
@@ -716,11 +709,6 @@ def _raw_publish(pub):
 
 _min_reduce = np.minimum.reduce  # ndarray.min/max without their Python-level wrappers
 _max_reduce = np.maximum.reduce
-
-
-def _contiguous(a):
-    """``a`` as a buffer hashlib reads in place (a copy only if it is not C-contiguous)."""
-    return a if a.flags.c_contiguous else a.tobytes()
 
 
 def _sleep_until(t: float) -> None:
