@@ -419,9 +419,6 @@ class CoupledStepper:
         u, ud, udd = self.u, self.ud, self.udd
         gw.remap_state(u, ud, udd)  # in place: the previous state in this step's coordinates
         op = self._guideway_operator(A == 0.0)
-        M, C, K, lu, piv, Xn, Fg, idx, vals = op[:9]
-        self._rows = (idx, vals)
-        self._rate_rows, self._mid_rows = op.rate_rows, op.mid_rows
         X1 = None if self._smooth else s1 + self.offsets  # the magnets' land positions
         z = self._zeros8 if self._smooth else self.irregularity.z(X1)
         if self.kernel == 'numba':
@@ -430,9 +427,11 @@ class CoupledStepper:
                 return self.out
             except compiled.CompileError as exc:  # raised before the kernel runs at all
                 self._fall_back_to_numpy(exc)
-                if M is None:  # a cached entry of the compiled kernel: build it again
+                if op.M is None:  # a cached entry of the compiled kernel: build it again
                     op = self._guideway_operator(A == 0.0)
-                    M, C, K, lu, piv, Xn, Fg, idx, vals = op[:9]
+        M, C, K, lu, piv, Xn, Fg, idx, vals = op[:9]
+        self._rows = (idx, vals)
+        self._rate_rows, self._mid_rows = op.rate_rows, op.mid_rows
         kl, ku = gw.kl, gw.ku
         x0 = self._guideway_history(M, C, K, u, ud, udd)
         x0, info = lapack.dgbtrs(lu, kl, ku, x0, piv, overwrite_b=True)
@@ -650,8 +649,9 @@ class CoupledStepper:
         self.n_newton_iterations += int(ints[1])
         self.n_newton_unconverged += int(ints[3])
         o.irregularity[:] = z
-        self._fill_scalar_outputs(n_clip, int(ints[1]),
-                                  None if op.mid_rows is None else float(self._c_mid[0]))
+        self._fill_scalar_outputs(n_clip, int(ints[1]), float(
+            self.guideway.midspan_displacement(self.u) if op.mid_rows is None
+            else self._c_mid[0]))
 
     def _effective(self, M, C, K):
         """Effective matrix of the step, dense or band storage alike."""
