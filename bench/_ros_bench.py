@@ -6,7 +6,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from maglev_sim_ros.ros.isolation import interrupt, isolated_env
+from maglev_sim_ros.ros.isolation import held_domain, interrupt, isolated_env
 
 BIN = Path(sys.executable).parent
 
@@ -15,8 +15,9 @@ def env(domain):
     return isolated_env(domain, str(Path(__file__).resolve().parents[1] / 'log' / 'ros'))
 
 
-def domain(offset):
-    return 221 + (os.getpid() + offset) % 10
+def domain():
+    """A domain no other process holds, for the rest of this benchmark."""
+    return held_domain()
 
 
 def run_sim(params, domain_id, helpers=(), timeout=600):

@@ -29,7 +29,7 @@ def core_us_per_step(n=1000):
 
 def main():
     s = run_sim({'mode': 'lockstep', 'controller': 'external', 'duration': SIM_SECONDS},
-                domain(0), helpers=[['gap_controller', '--ros-args', '-p', 'lockstep:=true']])
+                domain(), helpers=[['gap_controller', '--ros-args', '-p', 'lockstep:=true']])
     core = core_us_per_step()
     print(json.dumps({'bench': 'lockstep_loop', 'steps_per_s': round(s['steps_per_s'], 1),
                       'target_steps_per_s': 1000, 'sim_seconds': SIM_SECONDS,

@@ -14,7 +14,7 @@ SIM_SECONDS = float(os.environ.get('BENCH_FAST_SECONDS', '60'))
 
 
 def main():
-    s = run_sim({'mode': 'fast', 'duration': SIM_SECONDS, 'publish_rate': 0.0}, domain(1),
+    s = run_sim({'mode': 'fast', 'duration': SIM_SECONDS, 'publish_rate': 0.0}, domain(),
                 timeout=3600)
     print(json.dumps({'bench': 'node_fast', 'real_time_factor': round(s['real_time_factor'], 3),
                       'target_real_time_factor': 10, 'sim_seconds': SIM_SECONDS,

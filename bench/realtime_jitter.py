@@ -16,7 +16,7 @@ SIM_SECONDS = float(os.environ.get('BENCH_REALTIME_SECONDS', '60'))
 
 
 def main():
-    s = run_sim({'mode': 'realtime', 'duration': SIM_SECONDS}, domain(2), timeout=3600)
+    s = run_sim({'mode': 'realtime', 'duration': SIM_SECONDS}, domain(), timeout=3600)
     print(json.dumps({'bench': 'realtime_jitter',
                       'p99_lateness_ms': round(s['p99_lateness_ms'], 3),
                       'drift_ms': round(s['drift_ms'], 3), 'late_steps': s['late_steps'],

@@ -12,6 +12,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
+from maglev_sim_ros.ros.isolation import held_domain
+
 ROOT = Path(__file__).resolve().parents[1]
 PKG = 'maglev_sim_ros'
 CORE = ROOT / PKG / 'core'
@@ -195,7 +197,7 @@ def test_colcon_build_installs_an_ament_python_package(tmp_path):
         exe = prefix / 'lib' / PKG / name
         assert exe.is_file() and os.access(exe, os.X_OK), name
     ros_env = dict(run_env)
-    ros_env['ROS_DOMAIN_ID'] = str(230 - os.getpid() % 8)
+    ros_env['ROS_DOMAIN_ID'] = str(held_domain())
     ros_env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ros_env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     ros_env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')

@@ -4,10 +4,8 @@ Each test gets its own ROS_DOMAIN_ID and localhost-only discovery; the test side
 rclpy node in its own context. No mocks: what is checked is what a ROS user would see.
 """
 
-import itertools
 import json
 import math
-import os
 from pathlib import Path
 import signal
 import subprocess
@@ -28,7 +26,7 @@ from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from maglev_sim_ros.ros import messages as m  # noqa: E402
-from maglev_sim_ros.ros.isolation import interrupt, isolated_env  # noqa: E402
+from maglev_sim_ros.ros.isolation import held_domain, interrupt, isolated_env  # noqa: E402
 from maglev_sim_ros.ros.sim_node import RELIABLE  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -36,12 +34,11 @@ pytestmark = pytest.mark.ros
 BIN = Path(sys.executable).parent
 SIM = BIN / 'sim'
 GAP_CONTROLLER = BIN / 'gap_controller'
-_domains = itertools.count()
 
 
 def _domain_id():
-    # 120..219, spread by pid so that parallel sessions rarely share one
-    return 120 + (os.getpid() * 7 + next(_domains)) % 100
+    """A domain of this test's own, in 1..100, given back when the test ends (conftest)."""
+    return held_domain()
 
 
 def _env(domain):

@@ -1,13 +1,42 @@
 """Environment for a ROS process that only talks to its own peers (tests, benchmarks).
 
 Each run gets its own ``ROS_DOMAIN_ID`` and localhost-only discovery, so parallel runs
-cannot hear each other or anything else on the network.
+cannot hear each other or anything else on the network. Domain IDs come from
+``domain_coordinator`` (the package ROS's own launch tests use): an ID in 1..100 is held by
+binding a local port for as long as it is in use, so two test or benchmark processes on one
+machine never get the same one, and no ID above 101 (whose DDS ports fall into Linux's
+ephemeral range) is ever used.
 """
 
+import contextlib
 import os
+import random
 import signal
 import subprocess
 import sys
+
+
+_held = contextlib.ExitStack()
+
+
+def held_domain() -> int:
+    """A ``ROS_DOMAIN_ID`` (1..100) that no other process on this machine holds, reserved
+    until :func:`release_domains` (or the end of this process).
+
+    Raises ``RuntimeError`` when all 100 are taken. ``domain_coordinator`` is a test
+    dependency (requirements-test.txt), imported here only when a domain is asked for.
+    """
+    from domain_coordinator import domain_id
+    start = random.randrange(100)  # parallel processes start their search apart
+
+    def selector(counter=iter(range(start, start + 100))):
+        return next(counter) % 100 + 1
+    return _held.enter_context(domain_id(selector))
+
+
+def release_domains() -> None:
+    """Give back every domain :func:`held_domain` reserved (the test fixture's teardown)."""
+    _held.close()
 
 
 def isolated_env(domain: int, log_dir: str | None = None) -> dict:
