@@ -145,6 +145,37 @@ def remap_state(u, v, a, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_old, V_old, 
 
 
 @_jit
+def remap_momentum(q, qd, p, pd, f, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_state,
+                   V_state):
+    """:meth:`MovingFrameGuideway.remap_momentum_state` after its plan is known, in place,
+    the same operations in the same order: the DOF moves, then ``q`` and ``qd`` gain the
+    enrichment (``c = c0 + xi_state c1``, ``c' = -V_state cdd``) and the covectors ``p``,
+    ``pd``, ``f`` lose it (``T^-T``)."""
+    _permute(q, tmp, dst, src)
+    _permute(qd, tmp, dst, src)
+    _permute(p, tmp, dst, src)
+    _permute(pd, tmp, dst, src)
+    _permute(f, tmp, dst, src)
+    for e in range(tgt.shape[0]):
+        c = c0[e] + xi_state * c1[e]
+        ct = -V_state * cdd[e]
+        k, i = tgt[e], r_src[e]
+        r0, r1 = q[i], qd[i]
+        q[k] += r0 * c
+        qd[k] += r1 * c + r0 * ct
+    for e in range(tgt.shape[0]):
+        c = c0[e] + xi_state * c1[e]
+        ct = -V_state * cdd[e]
+        k, i = tgt[e], r_src[e]
+        pd[i] -= c * pd[k] + ct * p[k]
+    for e in range(tgt.shape[0]):
+        c = c0[e] + xi_state * c1[e]
+        k, i = tgt[e], r_src[e]
+        p[i] -= c * p[k]
+        f[i] -= c * f[k]
+
+
+@_jit
 def band_lu_factor(ab, kl, ku):
     """LU factors of a band matrix without pivoting, in place (``kl + ku + 1`` rows, LAPACK's
     band layout: ``U`` on and above row ``ku``, ``L``'s multipliers below), with the

@@ -279,6 +279,8 @@ class MovingFrameGuideway(GuidewayModel):
     """
 
     compiled_remap = False
+    #: the matrices of the momentum-form scheme (:meth:`use_momentum_form`)
+    momentum_form = False
 
     def __init__(self, params, vehicle=None, magnet_offsets=None, element_length=None,
                  domain_behind=None, domain_ahead=None, rayleigh=None):
@@ -325,13 +327,13 @@ class MovingFrameGuideway(GuidewayModel):
         self._layout_key = None
         self._combo_key = None
         self._combo_templates = None
-        self._corrections = (np.zeros(0, dtype=int), np.zeros((4, 0)))
+        self._corrections = (np.zeros(0, dtype=int), np.zeros((5, 0)))
         self._touched = np.zeros(0, dtype=int)
         self._block_cache = {}
         self._remap_plans = {}
         self._remap_tmp = np.zeros(self.n_dof)
         self._state_kin = None
-        self._M = self._C = self._K = self._Ks = None
+        self._M = self._C = self._K = self._Ks = self._G = None
         self.s = self.V = self.A = None
         self.set_motion(0.0, 0.0, 0.0)
         self._state_kin = None
@@ -425,26 +427,28 @@ class MovingFrameGuideway(GuidewayModel):
         M0, G0, H0, K0, D0 = self._tpl
         V, A, a0, a1 = self.V, self.A, self.alpha_0, self.alpha_1
         if self._combo_templates is None or self._combo_templates[0] != (V, A):
-            # templates at this speed, for every layout (shared by the band parts)
+            # templates at this speed, for every layout (shared by the band parts); the
+            # momentum form has no -A G term (its momentum carries the change of speed)
             tM = M0
             tC = a0 * M0 + a1 * K0 - 2.0 * V * G0
-            tK = K0 - V * V * H0 - (A + a0 * V) * G0 - a1 * V * D0
+            tK = K0 - V * V * H0 - ((0.0 if self.momentum_form else A) + a0 * V) * G0 \
+                - a1 * V * D0
             # the band parts' templates: the mesh's with joints (a run of columns per
             # span); the whole base band without (a continuous beam's repeats every node,
             # too short a run to be worth it, and its layout never changes)
-            parts = (tM, tC, tK) if self.has_joints else \
-                tuple(t[:, self._tpl_cols] for t in (tM, tC, tK))
+            parts = (tM, tC, tK, G0) if self.has_joints else \
+                tuple(t[:, self._tpl_cols] for t in (tM, tC, tK, G0))
             self._combo_templates = ((V, A), (tM, tC, tK),
                                      tuple(np.array(t, order='C') for t in parts))
         tM, tC, tK = self._combo_templates[1]
         col = self._tpl_cols
         out = []
-        for t in (tM, tC, tK, K0):
+        for t in (tM, tC, tK, K0, G0):
             b = np.ascontiguousarray(t[:, col])
             b[self._outside] = 0.0
             out.append(b)
-        self._bM, self._bC, self._bK, self._bKs = out
-        self._M, self._C, self._K, self._Ks = (x.copy() for x in out)
+        self._bM, self._bC, self._bK, self._bKs, self._bG = out
+        self._M, self._C, self._K, self._Ks, self._G = (x.copy() for x in out)
         self._touched = np.zeros(0, dtype=int)
         self._combo_key = key
         self._dirty = True
@@ -478,17 +482,17 @@ class MovingFrameGuideway(GuidewayModel):
         self._base_matrices()
         if not self._dirty:
             return
-        M, C, K, Ks = self._M, self._C, self._K, self._Ks
+        M, C, K, Ks, G = self._M, self._C, self._K, self._Ks, self._G
         t = self._touched
-        for w, b in ((M, self._bM), (C, self._bC), (K, self._bK), (Ks, self._bKs)):
+        for w, b in ((M, self._bM), (C, self._bC), (K, self._bK), (Ks, self._bKs),
+                     (G, self._bG)):
             w.flat[t] = b.flat[t]
         flats, vals = [], []
         if self.has_joints:
-            bm, bc, bk, bks = self._joint_block()
+            blocks = self._joint_block()
             flats.append(self._blk_flat)
             src = self._blk_src
-            vals.append(np.stack([bm.ravel()[src], bc.ravel()[src], bk.ravel()[src],
-                                  bks.ravel()[src]]))
+            vals.append(np.stack([b.ravel()[src] for b in blocks]))
         fb, vb = self._bearing_entries()
         if len(fb):
             flats.append(fb)
@@ -496,17 +500,17 @@ class MovingFrameGuideway(GuidewayModel):
         if flats:
             flat = np.concatenate(flats)
             v = np.concatenate(vals, axis=1)
-            for w, row in zip((M, C, K, Ks), v):
+            for w, row in zip((M, C, K, Ks, G), v):
                 np.add.at(w.reshape(-1), flat, row)
             self._touched = flat
             self._corrections = (flat, v)
         else:
             self._touched = np.zeros(0, dtype=int)
-            self._corrections = (self._touched, np.zeros((4, 0)))
+            self._corrections = (self._touched, np.zeros((5, 0)))
         self._dirty = False
 
     def _joint_block(self):
-        """7x7 blocks (M, C, K, K_static) added at every represented joint.
+        """7x7 blocks (M, C, K, K_static, G) added at every represented joint.
 
         Cached on ``(xi, V, A)`` (xi rounded to 1e-12): at a constant speed whose step
         ``V dt`` is commensurate with ``h`` the joints revisit the same places in the mesh
@@ -565,11 +569,14 @@ class MovingFrameGuideway(GuidewayModel):
         kbt, cb = self.k_b_support, self.c_b_support
         PP = np.outer(phi, phi)
         bm = Mr
-        bc = (-V * (Mj + Gr - Gr.T) + a0 * Mr + a1 * Kr + a1 * kc * er + cb * PP)
-        bk = (Kr + kc * er + kbt * PP - V * V * Hr - A * Gr + V * V * Gj
+        # the momentum form leaves out what its momentum carries: M' = -V Mj, -V G' =
+        # V^2 Gj and the -A G of a changing speed (mem.MomentumAlphaCoefficients)
+        w = 0.0 if self.momentum_form else 1.0
+        bc = (-V * (w * Mj + Gr - Gr.T) + a0 * Mr + a1 * Kr + a1 * kc * er + cb * PP)
+        bk = (Kr + kc * er + kbt * PP - V * V * Hr + w * (V * V * Gj - A * Gr)
               - a0 * V * Gr - a1 * V * Dr - cb * V * np.outer(phi, b))
         bks = Kr + kc * er + kbt * PP
-        return bm, bc, bk, bks
+        return bm, bc, bk, bks, Gr
 
     def _bearing_entries(self):
         """Flat band indices and (4, n) values of bearings not inside a joint patch."""
@@ -580,7 +587,7 @@ class MovingFrameGuideway(GuidewayModel):
         if self.has_joints:
             js = js[(js < self._jmin) | (js >= self._jmin + self.N_s)]
         if len(js) == 0:
-            return np.zeros(0, dtype=int), np.zeros((4, 0))
+            return np.zeros(0, dtype=int), np.zeros((5, 0))
         x = js * L - s
         g = (x - self.x0) / self.h
         e = np.clip(np.floor(g).astype(int), 0, self.n_el - 1)
@@ -595,8 +602,8 @@ class MovingFrameGuideway(GuidewayModel):
         cols = np.repeat(dofs[:, None, :], 4, axis=1)
         ok = (rows >= 0) & (cols >= 0)
         flat = ((self.ku + rows - cols) * self.n_dof + cols)[ok]
-        z = np.zeros_like(NN)
-        vals = np.stack([z[ok], (cb * NN)[ok], (kbt * NN - cb * V * NB)[ok], (kbt * NN)[ok]])
+        z = np.zeros_like(NN)[ok]
+        vals = np.stack([z, (cb * NN)[ok], (kbt * NN - cb * V * NB)[ok], (kbt * NN)[ok], z])
         return flat, vals
 
     # ------------------------------------------------------------------ interface
@@ -613,9 +620,34 @@ class MovingFrameGuideway(GuidewayModel):
         flat, v = self._corrections
         n = self.n_dof
         r, j = np.divmod(flat, n)
-        return BandParts(self._combo_templates[2], self._tpl_runs,
+        keep = (0, 1, 2, 4) if self.momentum_form else (0, 1, 2)
+        return BandParts(self._combo_templates[2][:len(keep)], self._tpl_runs,
                          np.ascontiguousarray(j + r - self.ku, dtype=np.int64),
-                         np.ascontiguousarray(j, dtype=np.int64), np.array(v[:3], order='C'))
+                         np.ascontiguousarray(j, dtype=np.int64),
+                         np.array(v[list(keep)], order='C'))
+
+    def use_momentum_form(self, on=True):
+        """Give the matrices of the momentum-form scheme (``on``) or of the Newmark form.
+
+        The momentum form (:class:`~maglev_sim_ros.core.newmark.MomentumAlphaCoefficients`)
+        integrates ``M q' = p + V G q``, ``p' + (C + V G) q' + K q = f``: its ``C`` has no
+        ``M' = -V dM/dx_j`` and its ``K`` no ``-V G'`` and ``-A G`` (the momentum carries
+        them); :meth:`gyro_matrix` gives ``G``, and :meth:`band_parts` a fourth template
+        (``G``). Nothing else changes.
+        """
+        on = bool(on)
+        if on != self.momentum_form:
+            self.momentum_form = on
+            self._combo_templates = None
+            self._combo_key = None
+            self._block_cache = {}
+            self._dirty = True
+
+    def gyro_matrix(self):
+        """``G = int rho_A Phi^T B`` (kg/s per m/s: ``p = M q' - V G q``) in band storage at
+        the current motion, with the joints' patches; do not modify."""
+        self._update()
+        return self._G
 
     def static_banded_stiffness(self):
         """Stiffness without speed terms: bending, joint springs and bearings."""
@@ -641,8 +673,9 @@ class MovingFrameGuideway(GuidewayModel):
         return self._rows_of(np.atleast_1d(np.asarray(x, dtype=float)),
                              beam.hermite_shape_d1, 'beta')
 
-    def _rows_of(self, x, element_function, patch_function):
-        """Rows of ``element_function`` on the mesh plus the enrichment's ``patch_function``."""
+    def _rows_of(self, x, element_function, patch_function, xi=None):
+        """Rows of ``element_function`` on the mesh plus the enrichment's ``patch_function``
+        (the joints at ``xi`` in their patches, default where they are now)."""
         g = (x - self.x0) / self.h
         e = np.clip(np.floor(g).astype(int), 0, self.n_el - 1)
         xe = np.clip(g - e, 0.0, 1.0)
@@ -660,7 +693,7 @@ class MovingFrameGuideway(GuidewayModel):
         y = x - self.node_x[jn[k]]
         inside = np.abs(y) < self.h
         if inside.any():
-            f = patch_functions(y[inside], self._xi, self.h)
+            f = patch_functions(y[inside], self._xi if xi is None else xi, self.h)
             ridx[inside] = self.r_idx[k[inside]]
             rval[inside] = f[patch_function]
         return np.column_stack([idx, ridx]), np.column_stack([vals, rval])
@@ -684,6 +717,37 @@ class MovingFrameGuideway(GuidewayModel):
     def shape_rows(self, offsets):
         """Rows at the points ``x = offsets`` (m) of the moving frame (fixed in the mesh)."""
         return self.rows_at_x(offsets)
+
+    def _xi_at(self, s):
+        """Place of the joints in their current patches when the car body is at ``s`` (m)."""
+        return self._xi - (float(s) - self.s) / self.h
+
+    def rows_at_position(self, offsets, s):
+        """:meth:`shape_rows` in the current layout, the joints where they are when the car
+        body is at ``s`` (m): the momentum-form step keeps the layout of ``t_{n+af}`` for
+        its state at ``t_{n+1}``. ``|xi|`` up to 1 (a joint within its patch) is exact; the
+        speed limit :meth:`max_speed` keeps it there."""
+        x = np.atleast_1d(np.asarray(offsets, dtype=float))
+        self.rows_at_x(x)  # the range check
+        return self._rows_of(x, beam.hermite_shape, 'psi', self._xi_at(s))
+
+    def rate_rows_at_position(self, offsets, s, V):
+        """:meth:`rate_rows` at car-body position ``s`` (m) and speed ``V`` (m/s) in the
+        current layout (see :meth:`rows_at_position`)."""
+        idx, vals = self.rows_at_position(offsets, s)
+        if not self.has_joints:
+            return idx, vals, idx[:, :0], vals[:, :0]
+        x = np.atleast_1d(np.asarray(offsets, dtype=float))
+        ridx, psi_j = self._rows_of(x, _zero_rows, 'psi_j', self._xi_at(s))
+        return idx, vals, ridx[:, -1:], -float(V) * psi_j[:, -1:]
+
+    def midspan_rows_at_position(self, s):
+        """:meth:`midspan_rows` at car-body position ``s`` (m): the mid-span of the span
+        under the car body then (half a span from the joints, outside every patch)."""
+        j = math.floor(s / self.L)
+        idx, vals = self._rows_of(np.array([(j + 0.5) * self.L - s]), beam.hermite_shape,
+                                  'psi', self._xi_at(s))
+        return idx[0], vals[0]
 
     def deflection_at_x(self, u, x):
         """Deflection (m, down +) at mesh coordinates ``x`` (m)."""
@@ -844,6 +908,53 @@ class MovingFrameGuideway(GuidewayModel):
         u[tgt] += r0 * c
         v[tgt] += r1 * c + r0 * ct
         a[tgt] += r2 * c + 2.0 * r1 * ct + r0 * ctt
+
+    def remap_momentum_state(self, q, qd, p, pd, f, s_state, V_state):
+        """:meth:`remap_state` for the momentum-form scheme, in place.
+
+        The state is at car-body position ``s_state`` (m) and speed ``V_state`` (m/s), in
+        the layout of the previous :meth:`set_motion`; the current layout is that of the
+        step's ``t_{n+af}``. With ``q_new = T q`` (the exact change of variables at the
+        state's joint positions, :meth:`remap_state`): ``qd_new = T qd + T' q``; the
+        momentum, its rate and the force vector are covectors, ``p_new = T^-T p``,
+        ``pd_new = T^-T pd + (T^-T)' p``, ``f_new = T^-T f``, so that ``p.qd`` and the
+        virtual work ``f.dq`` are unchanged. ``T = (I + E) P`` (``P`` the DOF moves, ``E``
+        the enrichment added to the nodes' DOFs, ``E^2 = 0``), so ``T^-T = (I - E^T) P``.
+        A joint entering at the front starts with zeros; one leaving at the rear drops out.
+        """
+        s_old, V_old, A_old, F_old, xi_old, jmin_old = self._state_kin
+        self._state_kin = self._kinematics()
+        if not self.has_joints:
+            return
+        n0_old = jmin_old * self.m + F_old
+        if n0_old == self._layout_key and F_old == self._F:
+            return
+        xi_state = (-float(s_state) - self.x0) / self.h - F_old
+        dF = self._F - F_old
+        plan = self._remap_plans.get((n0_old, self._layout_key, dF))
+        if plan is None:
+            plan = self._remap_plan(n0_old, jmin_old, F_old)
+            self._remap_plans[(n0_old, self._layout_key, dF)] = plan
+        dst, src, tgt, r_src, c0, c1, cdd = plan
+        tmp = self._remap_tmp
+        if self.compiled_remap:
+            compiled.remap_momentum(q, qd, p, pd, f, tmp, dst, src, tgt, r_src, c0, c1, cdd,
+                                    xi_state, float(V_state))
+            return
+        for arr in (q, qd, p, pd, f):
+            tmp[:] = arr
+            arr[:] = 0.0
+            arr[dst] = tmp[src]
+        if len(tgt) == 0:
+            return
+        c = c0 + xi_state * c1
+        ct = -float(V_state) * cdd
+        r0, r1 = q[r_src], qd[r_src]
+        q[tgt] += r0 * c
+        qd[tgt] += r1 * c + r0 * ct
+        np.add.at(pd, r_src, -(c * pd[tgt] + ct * p[tgt]))
+        np.add.at(p, r_src, -c * p[tgt])
+        np.add.at(f, r_src, -c * f[tgt])
 
     def _remap_plan(self, n0_old, jmin_old, F_old):
         """Index plan of a remap from the layout ``n0_old`` to the current one.

@@ -52,7 +52,7 @@ import scipy.linalg
 
 from . import closed_form
 from .newmark import (BandedEffectiveSolver, GeneralizedAlphaCoefficients,
-                      NewmarkCoefficients, banded_matvec)
+                      MomentumAlphaCoefficients, NewmarkCoefficients, banded_matvec)
 
 
 @dataclass
@@ -106,7 +106,7 @@ def _load(model, forces, offsets, n):
 
 def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0.25,
                       gamma=0.5, record=('midspan', 'under_forces'), initial='rest',
-                      rho_inf=None):
+                      rho_inf=None, scheme='newmark'):
     """Integrate a guideway under constant moving point forces (module docstring).
 
     Parameters
@@ -124,6 +124,12 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
     rho_inf : None (Newmark ``beta``, ``gamma``) or the generalised-alpha spectral radius at
         infinite frequency, ``0 <= rho_inf <= 1`` (then ``beta``, ``gamma`` must be left at
         their defaults; the method fixes them)
+    scheme : ``'newmark'`` (the above) or ``'momentum'``: the moving frame's momentum-form
+        generalised-alpha (:class:`~maglev_sim_ros.core.newmark.MomentumAlphaCoefficients`,
+        ``rho_inf`` default 0.9; the model must offer ``use_momentum_form``). Then the
+        recorded callables see, after each step, a copy of the model moved to the step's
+        end and the state mapped into its layout (``v`` the velocity of the canonical
+        state, ``M v = p + V G u``; ``a`` None).
 
     Returns a :class:`MovingForceResult`.
     """
@@ -133,6 +139,12 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
         raise ValueError('forces and offsets must have the same length')
     n_steps = int(n_steps)
     t, s, V, A = motion_history(speed, dt, n_steps, s0)
+    if scheme == 'momentum':
+        return _run_momentum(model, forces, offsets, (t, s, V, A), dt, n_steps, record,
+                             initial, 0.9 if rho_inf is None else rho_inf)
+    if scheme != 'newmark':
+        raise ValueError(f"run_moving_forces: scheme must be 'newmark' or 'momentum', got "
+                         f"{scheme!r}")
     if rho_inf is None:
         coef = NewmarkCoefficients(dt, beta, gamma)
     else:
@@ -211,6 +223,107 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
     res.extra = {name: np.asarray(vals) for name, vals in hist.items()}
     res.u, res.v, res.a = u, v, a
     return res
+
+
+def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, rho_inf):
+    """:func:`run_moving_forces` with ``scheme='momentum'`` (its docstring).
+
+    Per step: the motion at ``t_{n+af}`` (``s`` and ``V`` interpolated, as the stepper's
+    linear speed gives them), :meth:`remap_momentum_state` of the state at ``t_n``, the
+    matrices there, the forces at ``t_{n+1}`` through the rows at ``t_{n+1}``.
+    """
+    import copy
+    if not hasattr(model, 'use_momentum_form'):
+        raise ValueError('run_moving_forces: the momentum scheme needs a moving-frame model')
+    t, s, V, A = motion
+    coef = MomentumAlphaCoefficients(dt, rho_inf)
+    af = coef.alpha_f
+    kl, ku, n = model.kl, model.ku, model.n_dof
+    model.use_momentum_form(True)
+    names, probes = _record_items(record)
+    res = MovingForceResult(t=t, s=s, V=V, A=A, dt=float(dt))
+    if 'midspan' in names:
+        res.midspan = np.empty(n_steps + 1)
+    if 'under_forces' in names:
+        res.under_forces = np.empty((n_steps + 1, len(forces)))
+    hist = {k: [] for k in probes}
+    probe = copy.deepcopy(model)
+
+    def rec(k, q, qd, p):
+        probe.set_motion(s[k], V[k], A[k])
+        qq, pp = q.copy(), p.copy()
+        if k > 0:   # the state at t_k in the layout of the step's t_{k-1+af}
+            probe._state_kin = model._kinematics()
+            z = np.zeros(n)
+            probe.remap_momentum_state(qq, z, pp, z.copy(), z.copy(), s[k], V[k])
+        vv = None
+        if probes:  # the velocity of the canonical state: M q' = p + V G q
+            vv = scipy.linalg.solve_banded(
+                (kl, ku), probe.banded_matrices()[0],
+                pp + V[k] * banded_matvec(probe.gyro_matrix(), kl, ku, qq))
+        if res.midspan is not None:
+            res.midspan[k] = probe.midspan_displacement(qq)
+        if res.under_forces is not None:
+            res.under_forces[k] = probe.deflection_at(qq, offsets)
+        for name, fn in probes.items():
+            hist[name].append(fn(probe, qq, vv, None))
+
+    mv = lambda B, x: banded_matvec(B, kl, ku, x)   # noqa: E731
+    model.start(s[0], V[0])
+    M, C, K = model.banded_matrices()
+    G = model.gyro_matrix()
+    f = _load(model, forces, offsets, n)
+    q, qd = np.zeros(n), np.zeros(n)
+    if not isinstance(initial, str):
+        if len(initial) < 2:
+            raise ValueError('run_moving_forces: an initial state is a tuple (u, v[, a])')
+        q, qd = (np.array(x, dtype=float).reshape(n) for x in initial[:2])
+    elif initial == 'static':
+        q = scipy.linalg.solve_banded((kl, ku), model.static_banded_stiffness(), f)
+        qd = np.array(model.rest_rates(q), dtype=float)
+    elif initial not in ('rest', 'consistent'):
+        raise ValueError(f"run_moving_forces: initial must be 'rest', 'consistent', "
+                         f"'static' or (u, v, a), got {initial!r}")
+    p = mv(M, qd) - V[0] * mv(G, q)
+    pd = f - mv(C, qd) - V[0] * mv(G, qd) - mv(K, q)
+    rec(0, q, qd, p)
+    for k in range(1, n_steps + 1):
+        s_f = s[k - 1] + af * (s[k] - s[k - 1])
+        V_f = V[k - 1] + af * (V[k] - V[k - 1])
+        model.set_motion(s_f, V_f, A[k])
+        model.remap_momentum_state(q, qd, p, pd, f, s[k - 1], V[k - 1])
+        M, C, K = model.banded_matrices()
+        G = model.gyro_matrix()
+        idx, vals = model.rows_at_position(offsets, s[k])
+        f1 = np.zeros(n)
+        np.add.at(f1, idx, forces[:, None] * vals)
+        rhs = f1 + coef.history(lambda x: mv(M, x), lambda x: mv(C, x), lambda x: mv(G, x),
+                                lambda x: mv(K, x), V_f, q, qd, p, pd, f)
+        q1 = scipy.linalg.solve_banded((kl, ku), coef.effective_stiffness(M, C, K), rhs)
+        qd, p, pd = coef.update(q1, q, qd, p, pd, lambda x: mv(M, x), lambda x: mv(G, x),
+                                V_f)
+        q, f = q1, f1
+        rec(k, q, qd, p)
+    res.extra = {name: np.asarray(vals) for name, vals in hist.items()}
+    res.u, res.v, res.a = q, qd, None
+    return res
+
+
+def _record_items(record):
+    """``(names, probes)`` of :func:`run_moving_forces`'s ``record`` argument."""
+    probes: Mapping[str, Callable] = {}
+    names: Sequence[str] = ()
+    if isinstance(record, Mapping):
+        probes = record
+    else:
+        names = tuple(r for r in record if isinstance(r, str))
+        for r in record:
+            if isinstance(r, Mapping):
+                probes = {**probes, **r}
+    unknown = set(names) - {'midspan', 'under_forces'}
+    if unknown:
+        raise ValueError(f'run_moving_forces: unknown record item(s) {sorted(unknown)}')
+    return names, probes
 
 
 def moving_force_daf(model_factory, alpha_values, P=1.0e5, span=None, params=None,

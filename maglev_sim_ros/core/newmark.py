@@ -459,3 +459,113 @@ class BandedEffectiveSolver:
         if info != 0:
             raise np.linalg.LinAlgError(f'dgbtrs info {info}')
         return x
+
+
+@dataclass(frozen=True)
+class MomentumAlphaCoefficients:
+    """Constants of one step of the momentum-form generalised-alpha scheme (moving frame).
+
+    The moving frame with joints has a Lagrangian whose matrices change with time,
+    ``L = 1/2 q'.M q' - V q'.G q + 1/2 V^2 q.H q - 1/2 q.K q`` (``docs/mem.md``, section
+    6). Written in its canonical variables, the coordinates ``q`` and the momentum
+    ``p = dL/dq' = M q' - V G q`` (a covector: at a change of variables ``q_new = T q``
+    it maps as ``p_new = T^-T p``), the equations are first order::
+
+        M q' = p + V G q                                   (Legendre)
+        p' + (C + V G) q' + K q = f                        (balance)
+
+    with ``C = C_d - V (G - G^T)``, ``K = K_s - V^2 H + K_d`` (``C_d``, ``K_d`` the
+    Rayleigh terms); the time derivatives of the matrices never appear, they are carried
+    by ``p``. The step is the generalised-alpha method for first-order systems
+    (K. E. Jansen, C. H. Whiting, G. M. Hulbert, "A generalized-alpha method for
+    integrating the filtered Navier-Stokes equations with a stabilized finite element
+    method", Comput. Methods Appl. Mech. Engrg. 190 (2000) 305-319, their Eqs. 13-17 and
+    21-23) applied to ``y = (q, p)``: the rates ``y'`` at ``t_{n+am}``, the state and ALL
+    matrices at ``t_{n+af}``, ``y_{n+1} = y_n + dt ((1 - gamma) y'_n + gamma y'_{n+1})``::
+
+        am = (3 - rho_inf) / (2 (1 + rho_inf)),  af = 1 / (1 + rho_inf),
+        gamma = 1/2 + am - af
+
+    Second order for every ``rho_inf`` in ``[0, 1]``, unconditionally stable for a fixed
+    linear system, spectral radius ``rho_inf`` at ``omega dt -> inf``. ``rho_inf = 1`` is
+    the implicit midpoint rule (the midpoint discrete Lagrangian: symplectic,
+    time-reversible, and the same effective matrix as average-acceleration Newmark).
+
+    Eliminating ``p_{n+1}`` and the rates leaves one banded system for ``q_{n+1}`` with
+    the effective matrix ``S = k^2 M + k C + K``, ``k = am / (af gamma dt)``, and the force
+    ``f_{n+1}`` with weight one (:meth:`history` gives the rest of the right-hand side),
+    so the coupled stepper keeps its structure (``S^-1`` times the history and the magnet
+    columns). The constants: ``b = 1 / (gamma dt)``, ``g1 = (1 - gamma) / gamma``,
+    ``e1 = 1 - am - am g1``.
+    """
+
+    dt: float
+    rho_inf: float = 0.9
+    alpha_m: float = field(init=False)
+    alpha_f: float = field(init=False)
+    gamma: float = field(init=False)
+    b: float = field(init=False)
+    g1: float = field(init=False)
+    e1: float = field(init=False)
+    k: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        dt, r = float(self.dt), float(self.rho_inf)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'momentum-alpha dt: must be finite and > 0, got {self.dt!r}')
+        if not (math.isfinite(r) and 0.0 <= r <= 1.0):
+            raise ValueError(f'momentum-alpha rho_inf: must be in [0, 1], got '
+                             f'{self.rho_inf!r}')
+        am = 0.5 * (3.0 - r) / (1.0 + r)
+        af = 1.0 / (1.0 + r)
+        gamma = 0.5 + am - af
+        b = 1.0 / (gamma * dt)
+        g1 = (1.0 - gamma) / gamma
+        s = object.__setattr__
+        s(self, 'dt', dt)
+        s(self, 'rho_inf', r)
+        s(self, 'alpha_m', am)
+        s(self, 'alpha_f', af)
+        s(self, 'gamma', gamma)
+        s(self, 'b', b)
+        s(self, 'g1', g1)
+        s(self, 'e1', 1.0 - am - am * g1)
+        s(self, 'k', am * b / af)
+
+    def effective_stiffness(self, M, C, K):
+        """``S = k^2 M + k C + K`` (new array), dense or band storage alike."""
+        return self.k * self.k * np.asarray(M, dtype=float) + self.k * np.asarray(
+            C, dtype=float) + np.asarray(K, dtype=float)
+
+    def history_vectors(self, q, qd, p, pd, f):
+        """``(tM, tC, tG, tK, c)``: the history right-hand side is
+        ``c - M tM - C tC - G tG - K tK`` (``G`` without the factor ``V``, which ``tG``
+        carries via :meth:`history`)."""
+        am, af, k = self.alpha_m, self.alpha_f, self.k
+        Aq = self.e1 * qd - am * self.b * q
+        return (k * Aq / af, Aq / af, (Aq - k * (1.0 - af) * q) / af, (1.0 - af) / af * q,
+                ((1.0 - af) * f - self.e1 * pd + k * p) / af)
+
+    def history(self, M, C, G, K, V, q, qd, p, pd, f):
+        """Everything on the right of ``S q_{n+1}`` except ``f_{n+1}``.
+
+        ``M``, ``C``, ``G``, ``K``: dense arrays or callables ``x -> A x`` at ``t_{n+af}``;
+        ``V`` (m/s) the speed there; ``q, qd, p, pd, f``: the state at ``t_n`` (coordinates,
+        their rates, momentum, its rate, the force vector at ``t_n``).
+        """
+        tM, tC, tG, tK, c = self.history_vectors(q, qd, p, pd, f)
+        return c - _apply(M, tM) - _apply(C, tC) - V * _apply(G, tG) - _apply(K, tK)
+
+    def update(self, q1, q, qd, p, pd, M, G, V):
+        """``(qd1, p1, pd1)`` at ``t_{n+1}`` from ``q_{n+1}`` and the state at ``t_n``.
+
+        ``qd1 = b (q1 - q) - g1 qd``; ``p1`` from the Legendre relation at ``t_{n+af}``,
+        ``p_{n+af} = M qd_{n+am} - V G q_{n+af}``; ``pd1 = b (p1 - p) - g1 pd``.
+        """
+        am, af, b, g1 = self.alpha_m, self.alpha_f, self.b, self.g1
+        qd1 = b * (q1 - q) - g1 * qd
+        qdm = (1.0 - am) * qd + am * qd1
+        qf = (1.0 - af) * q + af * q1
+        p1 = (_apply(M, qdm) - V * _apply(G, qf) - (1.0 - af) * p) / af
+        pd1 = b * (p1 - p) - g1 * pd
+        return qd1, p1, pd1

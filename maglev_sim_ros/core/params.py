@@ -263,6 +263,12 @@ class SimulationParams(_Block):
     gamma: float = _num(0.5, '>0', 'Newmark gamma')
     rho_inf: float | None = _num(None, '>=0', 'generalised-alpha spectral radius at infinite '
                                  'frequency, 0..1 (None: Newmark beta/gamma)', optional=True)
+    mem_scheme: str = _str('momentum_alpha', ('momentum_alpha', 'newmark'),
+                           "moving-frame guideway: 'momentum_alpha' (momentum form, "
+                           "generalised-alpha with mem_rho_inf; docs/mem.md section 6) or "
+                           "'newmark' (Newmark beta/gamma, or generalised-alpha with rho_inf)")
+    mem_rho_inf: float = _num(0.9, '>=0', "spectral radius at infinite frequency of the "
+                              "moving frame's momentum_alpha scheme, 0..1")
 
     def _validate(self) -> None:
         if self.gamma < 0.5:
@@ -270,6 +276,9 @@ class SimulationParams(_Block):
                                  f'energy), got {self.gamma!r}')
         if self.rho_inf is not None and self.rho_inf > 1.0:
             raise ParameterError(f'SimulationParams.rho_inf: must be <= 1, got {self.rho_inf!r}')
+        if self.mem_rho_inf > 1.0:
+            raise ParameterError(f'SimulationParams.mem_rho_inf: must be <= 1, got '
+                                 f'{self.mem_rho_inf!r}')
 
 
 @dataclass(frozen=True)

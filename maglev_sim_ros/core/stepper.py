@@ -66,7 +66,8 @@ from . import compiled
 from .guideway_base import GuidewayModel
 from .irregularity import make_irregularity
 from .magnet import MagnetModel
-from .newmark import GeneralizedAlphaCoefficients, NewmarkCoefficients
+from .newmark import (GeneralizedAlphaCoefficients, MomentumAlphaCoefficients,
+                      NewmarkCoefficients)
 from .params import Scenario
 from .vehicle import VehicleModel
 
@@ -102,6 +103,8 @@ class GuidewayOperator(NamedTuple):
     mid_rows: tuple | None
     #: the operator's arguments of :func:`compiled.advance` (kernel 'numba'), in its order
     kernel_args: tuple = ()
+    #: ``G`` (band storage) of the moving frame's momentum scheme, else None
+    G: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
@@ -233,6 +236,13 @@ class CoupledStepper:
         self.guideway = guideway
         if hasattr(guideway, 'compiled_remap'):  # the moving frame's remap, compiled too
             guideway.compiled_remap = self.kernel == 'numba'
+        # the moving frame's momentum-form scheme (docs/mem.md section 6): its own
+        # coefficients for the guideway, the vehicle keeps Newmark (or generalised-alpha)
+        self.momentum = (sim.mem_scheme == 'momentum_alpha'
+                         and hasattr(guideway, 'use_momentum_form'))
+        self.ma = MomentumAlphaCoefficients(sim.dt, sim.mem_rho_inf) if self.momentum else None
+        if hasattr(guideway, 'use_momentum_form'):
+            guideway.use_momentum_form(self.momentum)
         self.offsets = np.asarray(self.vehicle.magnet_offsets, dtype=float)
         self.mdofs = np.asarray(self.vehicle.magnet_dofs)
         self.h0 = scenario.magnet.h0
@@ -291,6 +301,8 @@ class CoupledStepper:
         self.failed: SimulationError | None = None
         self._static_equilibrium()
         self._spare = (np.zeros_like(self.u), np.zeros_like(self.u), np.zeros_like(self.u))
+        if self.momentum:
+            self._momentum_start()
         self._rows = self._rate_rows = self._mid_rows = None
         self._fill_outputs(self._F, self._current, 0)
         return self.out
@@ -371,6 +383,24 @@ class CoupledStepper:
         # the equilibrium currents, for reset's outputs (a step's are in self.out.current)
         self._current = self.magnets.force_and_derivatives(h, zeros, zeros, None)[4]
 
+    def _momentum_start(self) -> None:
+        """The momentum scheme's state at the start: ``p = M u' - V G u`` (zero for the
+        material at rest, :meth:`GuidewayModel.rest_rates`), the force vector ``f = N F``
+        and the momentum's rate from the balance, ``p' = f - (C + V G) u' - K u``."""
+        gw = self.guideway
+        kl, ku, n = gw.kl, gw.ku, gw.n_dof
+        M, C, K = gw.banded_matrices()
+        G = gw.gyro_matrix()
+        idx, vals = gw.shape_rows(self.offsets)
+        f = np.zeros(n)
+        np.add.at(f, idx, self._F[:, None] * vals)
+        mv = lambda B, x: _gbmv(n, n, kl, ku, 1.0, B, x)  # noqa: E731
+        self._p = mv(M, self.ud) - self.V * mv(G, self.u)
+        self._pd = f - mv(C, self.ud) - self.V * mv(G, self.ud) - mv(K, self.u)
+        self._f = f
+        self.udd = np.zeros(n)  # not part of the momentum scheme's state
+        self._spare_m = (np.zeros(n), np.zeros(n), np.zeros(n))
+
     # ------------------------------------------------------------------ inputs
     def _check_speed(self, speed) -> float:
         try:
@@ -415,9 +445,16 @@ class CoupledStepper:
         s_comp = (s1 - self.s) - ds
 
         gw = self.guideway
-        gw.set_motion(s1, V1, A)
         u, ud, udd = self.u, self.ud, self.udd
-        gw.remap_state(u, ud, udd)  # in place: the previous state in this step's coordinates
+        if self.momentum:
+            # matrices at t_{n+af}, the state at t_n mapped into their layout
+            tf = self.ma.alpha_f * dt
+            gw.set_motion(self.s + tf * (self.V + 0.5 * A * tf), self.V + A * tf, A)
+            gw.remap_momentum_state(u, ud, self._p, self._pd, self._f, self.s, self.V)
+            self._end = (s1, V1)
+        else:
+            gw.set_motion(s1, V1, A)
+            gw.remap_state(u, ud, udd)  # in place: the previous state in this step's coordinates
         op = self._guideway_operator(A == 0.0)
         X1 = None if self._smooth else s1 + self.offsets  # the magnets' land positions
         z = self._zeros8 if self._smooth else self.irregularity.z(X1)
@@ -433,7 +470,10 @@ class CoupledStepper:
         self._rows = (idx, vals)
         self._rate_rows, self._mid_rows = op.rate_rows, op.mid_rows
         kl, ku = gw.kl, gw.ku
-        x0 = self._guideway_history(M, C, K, u, ud, udd)
+        if self.momentum:
+            x0 = self._momentum_history(M, C, op.G, K, gw.V)
+        else:
+            x0 = self._guideway_history(M, C, K, u, ud, udd)
         x0, info = lapack.dgbtrs(lu, kl, ku, x0, piv, overwrite_b=True)
         w0 = np.einsum('kp,kp->k', vals, x0[idx])
 
@@ -502,13 +542,17 @@ class CoupledStepper:
         u1, ud1, udd1 = self._spare
         np.dot(Xn, F, out=u1)
         u1 += x0
-        np.subtract(u1, u, out=udd1)
-        udd1 *= nm.a0
-        _axpy(ud, udd1, a=-nm.a2)
-        _axpy(udd, udd1, a=-nm.a3)
-        ud1[:] = ud
-        _axpy(udd, ud1, a=nm.a6)
-        _axpy(udd1, ud1, a=nm.a7)
+        if self.momentum:
+            self._momentum_update(M, op.G, gw.V, u1, ud1, F, idx, vals)
+            udd1[:] = 0.0
+        else:
+            np.subtract(u1, u, out=udd1)
+            udd1 *= nm.a0
+            _axpy(ud, udd1, a=-nm.a2)
+            _axpy(udd, udd1, a=-nm.a3)
+            ud1[:] = ud
+            _axpy(udd, ud1, a=nm.a6)
+            _axpy(udd1, ud1, a=nm.a7)
         if not math.isfinite(q1.sum() + u1.sum() + ud1.sum()):
             self.failed = NonFiniteStateError(t1, 'vehicle or guideway state')
             raise self.failed
@@ -518,6 +562,8 @@ class CoupledStepper:
         self.q, self.qd, self.qdd = q1, qd1, qdd1
         self._spare = (self.u, self.ud, self.udd)
         self.u, self.ud, self.udd = u1, ud1, udd1
+        if self.momentum:
+            self._commit_momentum()
         self._F = F
         self.n_steps += 1
         self.n_currents_clipped += n_clipped + int(np.count_nonzero(clipped))
@@ -593,7 +639,7 @@ class CoupledStepper:
         if self._const_lu is not None and self._const_factors is not None:
             return self._const_factors
         gw = self.guideway
-        S = np.array(self._effective(M, C, K), order='F')
+        S = np.array(self._effective_guideway(M, C, K), order='F')
         growth = compiled.band_lu_factor(S, gw.kl, gw.ku)
         ok = 0.0 <= growth <= compiled.MAX_MULTIPLIER
         if ok:
@@ -653,6 +699,57 @@ class CoupledStepper:
             self.guideway.midspan_displacement(self.u) if op.mid_rows is None
             else self._c_mid[0]))
 
+    def _momentum_history(self, M, C, G, K, V):
+        """The momentum scheme's history right-hand side (:meth:`MomentumAlphaCoefficients.
+        history`) with BLAS band products, into the preallocated buffer."""
+        ma = self.ma
+        kl, ku = self.guideway.kl, self.guideway.ku
+        tM, tC, tG, tK, c = ma.history_vectors(self.u, self.ud, self._p, self._pd, self._f)
+        r = self._gw_hist
+        n = len(r)
+        r[:] = c
+        _gbmv(n, n, kl, ku, -1.0, M, tM, beta=1.0, y=r, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -1.0, C, tC, beta=1.0, y=r, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -V, G, tG, beta=1.0, y=r, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -1.0, K, tK, beta=1.0, y=r, overwrite_y=1)
+        return r
+
+    def _momentum_update(self, M, G, V, u1, ud1, F, idx, vals) -> None:
+        """``ud1``, and the momentum, its rate and the force vector at ``t_{n+1}`` into the
+        spare buffers (:meth:`MomentumAlphaCoefficients.update`; ``f = N F``)."""
+        ma = self.ma
+        gw = self.guideway
+        kl, ku, n = gw.kl, gw.ku, gw.n_dof
+        am, af = ma.alpha_m, ma.alpha_f
+        u, ud, p, pd = self.u, self.ud, self._p, self._pd
+        p1, pd1, f1 = self._spare_m
+        np.subtract(u1, u, out=ud1)
+        ud1 *= ma.b
+        _axpy(ud, ud1, a=-ma.g1)
+        qdm = (1.0 - am) * ud + am * ud1
+        qf = (1.0 - af) * u + af * u1
+        np.multiply(p, -(1.0 - af), out=p1)
+        _gbmv(n, n, kl, ku, 1.0, M, qdm, beta=1.0, y=p1, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -V, G, qf, beta=1.0, y=p1, overwrite_y=1)
+        p1 *= 1.0 / af
+        np.subtract(p1, p, out=pd1)
+        pd1 *= ma.b
+        _axpy(pd, pd1, a=-ma.g1)
+        f1[:] = 0.0
+        np.add.at(f1, idx, F[:, None] * vals)
+
+    def _commit_momentum(self) -> None:
+        """Swap the momentum scheme's new state in (after a successful step)."""
+        self._spare_m, (self._p, self._pd, self._f) = (self._p, self._pd, self._f), \
+            self._spare_m
+
+    def _effective_guideway(self, M, C, K):
+        """The guideway's effective matrix: :meth:`_effective`, or the momentum scheme's
+        ``k^2 M + k C + K``."""
+        if self.momentum:
+            return self.ma.effective_stiffness(M, C, K)
+        return self._effective(M, C, K)
+
     def _effective(self, M, C, K):
         """Effective matrix of the step, dense or band storage alike."""
         nm = self.nm
@@ -709,13 +806,20 @@ class CoupledStepper:
                 self.n_operator_reuses += 1
                 return entry
         M, C, K = gw.banded_matrices()
-        idx, vals = gw.rows(self.offsets)
+        if self.momentum:  # the rows at the step's end, in the layout of t_{n+af}
+            s1, V1 = self._end
+            idx, vals = gw.rows_at_position(self.offsets, s1)
+            rate_rows = gw.rate_rows_at_position(self.offsets, s1, V1)
+            mid_rows = gw.midspan_rows_at_position(s1)
+        else:
+            idx, vals = gw.rows(self.offsets)
+            rate_rows, mid_rows = gw.rate_rows(self.offsets), gw.midspan_rows()
         kl, ku = gw.kl, gw.ku
         if self._const_lu is not None:
             lu, piv = self._const_lu
         else:
             S = self._ab
-            S[kl:] = self._effective(M, C, K)
+            S[kl:] = self._effective_guideway(M, C, K)
             lu, piv, info = lapack.dgbtrf(S, kl, ku)
             if info != 0:
                 self.failed = NonFiniteStateError(self.t + self.dt,
@@ -728,8 +832,8 @@ class CoupledStepper:
         N[idx, self._cols] = vals  # indices within a row are distinct
         Xn, info = lapack.dgbtrs(lu, kl, ku, N, piv)
         Fg = np.einsum('kp,kpj->kj', vals, Xn[idx, :])
-        entry = GuidewayOperator(M, C, K, lu, piv, Xn, Fg, idx, vals,
-                                 gw.rate_rows(self.offsets), gw.midspan_rows())
+        entry = GuidewayOperator(M, C, K, lu, piv, Xn, Fg, idx, vals, rate_rows, mid_rows,
+                                 G=gw.gyro_matrix() if self.momentum else None)
         parts = factors = None
         if self.kernel == 'numba':
             # one memory layout for every call, so the kernel is compiled once: factors in
@@ -754,10 +858,13 @@ class CoupledStepper:
                 mid_rows=None if mid is None else (mid[0].copy(), mid[1].copy()))
             if self.kernel == 'numba':  # the kernel reads the band parts and its factors
                 kept = self._kernel_args(kept._replace(M=None, C=None, K=None, lu=None,
-                                                       piv=None, Xn=None), parts, factors)
+                                                       piv=None, Xn=None, G=None), parts,
+                                         factors)
             else:  # BLAS dgbmv takes Fortran order as is (it copies a C-ordered band)
-                kept = kept._replace(M=np.array(M, order='F'), C=np.array(C, order='F'),
-                                     K=np.array(K, order='F') if self.alpha_f else None)
+                kept = kept._replace(
+                    M=np.array(M, order='F'), C=np.array(C, order='F'),
+                    K=np.array(K, order='F') if self.alpha_f or self.momentum else None,
+                    G=np.array(entry.G, order='F') if self.momentum else None)
             self._op_cache[key] = kept
         return entry
 
