@@ -163,15 +163,27 @@ CASES = {
                            None, None),
     'mem, braking': (BASE, 500, lambda k: 83.3 - 0.003 * k, None),
     'mem, external currents clipped': (BASE, 500, None, _delayed_law_with_spikes),
-    'mem, generalised alpha': (BASE.with_values(**{'simulation.rho_inf': 0.9}), 400,
+    'mem, generalised alpha': (BASE.with_values(**{'simulation.rho_inf': 0.9,
+                                                   'simulation.mem_scheme': 'newmark'}), 400,
                                None, None),
+    'mem joints, Newmark': (BASE.with_values(**{'simulation.mem_scheme': 'newmark'}), 400,
+                            None, None),
+    'mem, momentum scheme, rho_inf 1, braking': (
+        BASE.with_values(**{'simulation.mem_rho_inf': 1.0}), 400, lambda k: 83.3 - 0.003 * k,
+        None),
     'mem, continuous guideway, random irregularity': (
         BASE.with_values(**{'guideway.k_c': None, 'irregularity.kind': 'random'}), 400,
         None, None),
     'fem': (BASE.with_values(**{'simulation.solver': 'fem', 'simulation.duration': 0.3}),
             300, None, None),
     'tongji 10-DOF': (load_scenario('tongji_test_line'), 120, None, None),
+    'tongji 10-DOF, Newmark': (load_scenario('tongji_test_line').with_values(
+        **{'simulation.mem_scheme': 'newmark'}), 120, None, None),
 }
+#: the momentum scheme's history holds K q, and with the Tongji line's penalty bearings
+#: (1e20 N/m) its rounding (1e-16 of 1e20 N/m times the nodes' deflections, ~1 N against
+#: reactions of 1e5 N) differs with the order of the sums: the outputs agree to ~3e-5
+TOLERANCE = {'tongji 10-DOF': 1e-4}
 
 
 @pytest.mark.parametrize('name', list(CASES))
@@ -190,7 +202,7 @@ def test_compiled_step_reproduces_the_numpy_path(name):
     (a, sa), (b, sb) = runs
     peak = np.maximum(np.abs(a).max(axis=0), 1e-12)
     err = (np.abs(a - b) / peak).max(axis=0)
-    assert err.max() < 1e-6, (name, int(err.argmax()), float(err.max()))
+    assert err.max() < TOLERANCE.get(name, 1e-6), (name, int(err.argmax()), float(err.max()))
     for counter in ('n_steps', 'n_newton_iterations', 'n_currents_clipped',
                     'n_newton_unconverged', 'n_operator_reuses'):
         assert getattr(sa, counter) == getattr(sb, counter), counter
@@ -210,7 +222,7 @@ def test_the_kernel_solves_with_unpivoted_factors_only_where_they_are_accurate()
         for _ in range(120):
             st.step()
         gw = st.guideway
-        factors = [op.kernel_args[9:11] for op in st._op_cache.values()]
+        factors = [op.kernel_args[10:12] for op in st._op_cache.values()]
         assert len(factors) >= 100
         for lu, piv in factors:
             assert (len(piv) > 0) == pivoted
@@ -289,3 +301,34 @@ def test_compiled_remap_is_the_numpy_remap_bit_for_bit(V, A):
             np.testing.assert_array_equal(a, b)
     assert crossings > 50  # the joints crossed nodes (a remap with enrichment terms)
     assert np.abs(states[0][0]).max() > 0.1  # the states were not zeroed away
+
+
+@pytest.mark.parametrize('V, A', [(83.3, 0.0), (120.0, -9.0)])
+def test_compiled_momentum_remap_is_the_numpy_remap_bit_for_bit(V, A):
+    """The momentum scheme's remap (coordinates and rate exact, momentum, its rate and the
+    force covariant) by the compiled helper and by NumPy: identical states; and the
+    covectors keep their pairing with the coordinates, ``p.q`` and ``f.q`` unchanged."""
+    sc = BASE.with_values(**{'simulation.speed': abs(V)})
+    models = [make_guideway(sc) for _ in range(2)]
+    models[1].compiled_remap = True
+    n = models[0].n_dof
+    states = [[rng.standard_normal(n) for _ in range(5)]]
+    states.append([x.copy() for x in states[0]])
+    s, v, dt, crossings = 1.0, V, 1e-3, 0
+    for gw in models:
+        gw.start(s, v)
+    for _ in range(300):
+        F_before = models[0]._F
+        jmin_before = models[0]._jmin
+        pairing = [states[0][2] @ states[0][0], states[0][4] @ states[0][0]]
+        for gw, st in zip(models, states):
+            gw.set_motion(s + 0.5 * v * dt, v, A)
+            gw.remap_momentum_state(*st, s, v)
+        s, v = s + v * dt, v + A * dt
+        crossings += models[0]._F != F_before
+        for a, b in zip(*states):
+            np.testing.assert_array_equal(a, b)
+        if models[0]._jmin == jmin_before:  # (a joint entering or leaving changes them)
+            np.testing.assert_allclose([states[0][2] @ states[0][0],
+                                        states[0][4] @ states[0][0]], pairing, rtol=1e-12)
+    assert crossings > 50

@@ -48,33 +48,66 @@ def test_speed_change_term_matters():
     assert history_error(accel.midspan_displacement, steady.midspan_displacement) > 0.01
 
 
-@pytest.mark.parametrize('dt, rho_inf, tol_acc', [(0.036, None, 0.02), (0.002, 0.9, 0.01)])
-def test_tongji_test_line(dt, rho_inf, tol_acc):
-    """The paper's verification case: 10-DOF vehicle, 25 km/h, 50 elements per span.
+def _tongji(dt, duration, **values):
+    """Tongji runs, moving frame and land-fixed, from the same equilibrium."""
+    sc = load_scenario('tongji_test_line').with_values(**{
+        'simulation.dt': dt, 'simulation.duration': duration, **values})
+    return {s: run(sc.with_values(**{'simulation.solver': s})) for s in ('mem', 'fem')}
 
-    At the paper's dt = 0.036 s with Newmark; at a fine dt with generalised-alpha, because
-    the Tongji girder's damping is mass-proportional only (the fitted stiffness-proportional
-    coefficient is negative and clipped to 0), which leaves the joints' enrichment undamped
-    (next test).
+
+def _peak_error(a, b):
+    return abs(np.max(np.abs(a)) / np.max(np.abs(b)) - 1.0)
+
+
+@pytest.mark.parametrize('dt, duration', [
+    (0.036, 20.0), (0.002, 6.0), pytest.param(0.002, 20.0, marks=pytest.mark.slow)])
+def test_tongji_test_line(dt, duration):
+    """The paper's verification case: 10-DOF vehicle, 25 km/h, 50 elements per span, at
+    the paper's dt = 0.036 s and at 2 ms, for 20 s (6 s at 2 ms outside the slow set).
+
+    The Tongji girder's damping is mass-proportional only (the fitted stiffness-proportional
+    coefficient is negative and clipped to 0), so the joints' enrichment is undamped: the
+    moving frame's default momentum scheme keeps it stable (docs/mem.md section 6; Newmark
+    does not, next test). Mid-span and car-body acceleration histories and their peaks
+    within 2 % of the land-fixed run (measured at 0.036 s over 20 s: 0.20 % and 0.96 %,
+    peaks 0.11 % and 0.17 %; at 2 ms below 0.01 %).
     """
-    sc = load_scenario('tongji_test_line').with_values(**{'simulation.dt': dt,
-                                                          'simulation.rho_inf': rho_inf,
-                                                          'simulation.duration': 4.0})
-    res = {s: run(sc.with_values(**{'simulation.solver': s})) for s in ('mem', 'fem')}
-    assert history_error(res['mem'].midspan_displacement,
-                         res['fem'].midspan_displacement) < 0.01
-    assert history_error(res['mem'].car_body_acceleration,
-                         res['fem'].car_body_acceleration) < tol_acc
+    res = _tongji(dt, duration)
+    mem, fem = res['mem'], res['fem']
+    assert history_error(mem.midspan_displacement, fem.midspan_displacement) < 0.02
+    assert history_error(mem.car_body_acceleration, fem.car_body_acceleration) < 0.02
+    assert _peak_error(mem.midspan_displacement, fem.midspan_displacement) < 0.02
+    assert _peak_error(mem.car_body_acceleration, fem.car_body_acceleration) < 0.02
     # the span under the vehicle deflects by a fraction of a millimetre
-    assert 2e-4 < np.max(res['mem'].midspan_displacement) < 1e-3
+    assert 2e-4 < np.max(mem.midspan_displacement) < 1e-3
+
+
+def test_tongji_test_line_does_not_grow_over_60_s():
+    """The paper's step, 60 s (about 60 spans): the moving frame's difference from the
+    land-fixed run over the last 20 s is no larger than over the first 20 s (measured
+    0.19 % and 0.98 % against 0.20 % and 0.96 %), and the gap stays at its nominal 10 mm
+    (the Newmark form closed it at 7.1 s)."""
+    res = _tongji(0.036, 60.0)
+    mem, fem = res['mem'], res['fem']
+    first, last = mem.t <= 20.0, mem.t >= 40.0
+    for name in ('midspan_displacement', 'car_body_acceleration'):
+        a, b = getattr(mem, name), getattr(fem, name)
+        peak = np.max(np.abs(b))
+        e_first = np.max(np.abs(a - b)[first]) / peak
+        e_last = np.max(np.abs(a - b)[last]) / peak
+        assert e_last < 0.02 and e_last < 1.1 * e_first, (name, e_first, e_last)
+        assert np.max(np.abs(a[last])) < 1.01 * np.max(np.abs(a[first])), name
+    assert np.min(mem.gap) > 0.0099
 
 
 def test_undamped_joint_enrichment_needs_numerical_dissipation():
-    """Known limit, pinned: Tongji at dt = 2 ms with plain average acceleration drifts away
-    from the land-fixed run (measured 109 % of the car-body peak over 4 s), generalised-alpha
-    with rho_inf = 0.9 stays within 0.7 % (previous test)."""
+    """Known limit of the Newmark form, pinned (``simulation.mem_scheme: newmark``): Tongji
+    at dt = 2 ms with plain average acceleration drifts away from the land-fixed run
+    (measured 109 % of the car-body peak over 4 s); the default momentum scheme stays
+    below 0.01 % (previous tests)."""
     sc = load_scenario('tongji_test_line').with_values(**{'simulation.dt': 0.002,
-                                                          'simulation.duration': 4.0})
+                                                          'simulation.duration': 4.0,
+                                                          'simulation.mem_scheme': 'newmark'})
     fem = run(sc.with_values(**{'simulation.solver': 'fem'}))
     newmark = run(sc.with_values(**{'simulation.solver': 'mem'}))
     assert history_error(newmark.car_body_acceleration, fem.car_body_acceleration) > 0.2

@@ -9,13 +9,12 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg
 
 from maglev_sim_ros.core.fem import LandFixedGuideway
 from maglev_sim_ros.core.mem import MovingFrameGuideway, patch_integrals
 from maglev_sim_ros.core.moving_force import run_moving_forces
-from maglev_sim_ros.core.newmark import banded_matvec
 from maglev_sim_ros.core.params import GuidewayParams
+from maglev_sim_ros.core.studies import free_vibration_energy
 
 F0 = 1.0e6        # N
 
@@ -146,45 +145,47 @@ def test_remap_keeps_field_and_material_velocity(k_c):
     assert np.abs(uT1 - uT0).max() < 1e-6 * np.abs(uT0).max()
 
 
-def _free_vibration_energy(k_c, V, element_length, dt, t_end=0.2, rho_inf=0.8):
-    """Span 9 released from its static shape under a mid-span force, material at rest;
-    returns the physical energy history relative to the start."""
-    p = GuidewayParams(k_c=k_c, k_b=3.2e10, element_length=element_length,
-                       domain_behind=100.0, domain_ahead=50.0)
-    g = MovingFrameGuideway(p, rayleigh=(0.0, 0.0))
-    L = p.L
-    s0 = 9.5 * L + 30.0                     # span 9's mid-span 30 m behind the car
-    g.set_motion(s0, V, 0.0)
-    f = np.zeros(g.n_dof)
-    idx, vals = g.rows_at_x([9.5 * L - s0])
-    np.add.at(f, idx[0], 1.0e6 * vals[0])
-    u = scipy.linalg.solve_banded((g.kl, g.ku), g.static_banded_stiffness(), f)
-    v = g.rest_rates(u)
-    M, C, K = g.banded_matrices()
-    a = scipy.linalg.solve_banded((g.kl, g.ku), M, -banded_matvec(C, g.kl, g.ku, v)
-                                  - banded_matvec(K, g.kl, g.ku, u))
-    E0 = g.energy(u, v)[0]
-    r = run_moving_forces(g, [0.0], [0.0], V, dt, int(round(t_end / dt)), s0=s0,
-                          initial=(u, v, a), rho_inf=rho_inf,
-                          record={'E': lambda m, uu, vv, aa: m.energy(uu, vv)[0]})
-    return r.extra['E'] / E0
-
-
 @pytest.mark.slow
-def test_hinged_span_free_vibration_keeps_physical_energy():
-    """Hinged span vibrating freely while travelling through the moving mesh at 150 m/s for
-    0.2 s, 0.5 m elements: physical energy (material-velocity kinetic + strain + bearings)
-    within 3 % (measured 2.7 %). Generalised-alpha rho_inf = 0.8, dt = 0.1 ms."""
-    E = _free_vibration_energy(0.0, 150.0, 0.5, 1.0e-4)
-    assert np.abs(E - 1.0).max() < 0.03, np.abs(E - 1).max()
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason='time-integration limited: 0.25 m elements need dt << '
-                   'h/V; measured 20 % at dt = 0.1 ms, 5 % at 0.05 ms (see docs/mem.md)')
-def test_hinged_span_free_vibration_energy_fine_mesh():
-    E = _free_vibration_energy(0.0, 150.0, 0.25, 1.0e-4)
+@pytest.mark.parametrize('element_length', [0.5, 0.25])
+def test_hinged_span_free_vibration_keeps_physical_energy(element_length):
+    """Hinged span vibrating freely (undamped) while it travels through the moving mesh at
+    150 m/s for 2 s, with the moving frame's momentum scheme (rho_inf = 0.9, dt = 0.5 ms):
+    physical energy (material-velocity kinetic + strain + bearings) within 1 % (the issue's
+    targets: 4 % at 0.5 m, 1 % at 0.25 m; measured 0.09 % and 0.21 %)."""
+    t, E = free_vibration_energy(element_length, duration=2.0, dt=5.0e-4, record_every=10)
+    assert t[-1] == pytest.approx(2.0)
     assert np.abs(E - 1.0).max() < 0.01, np.abs(E - 1).max()
+
+
+def test_newmark_form_gains_energy_without_damping():
+    """The diagnosis, pinned (docs/mem.md section 6): the same free vibration integrated
+    in the Newmark form (matrices and their time derivatives at the step's end, remap of
+    u, u', u'') with average acceleration gains energy, exponentially (0.5 m elements,
+    dt = 1 ms; measured x1.08 at 0.2 s, x6.3 at 0.3 s); the momentum form with
+    rho_inf = 0.9 keeps it within 1 % over the same run."""
+    t, E = free_vibration_energy(0.5, duration=0.3, dt=1.0e-3, scheme='newmark')
+    assert E.max() > 3.0
+    t, E = free_vibration_energy(0.5, duration=0.3, dt=1.0e-3)
+    assert np.abs(E - 1.0).max() < 0.01
+
+
+@pytest.mark.slow
+def test_conservative_midpoint_is_not_enough():
+    """The momentum form with rho_inf = 1 is the implicit midpoint rule, i.e. the midpoint
+    discrete Lagrangian (symplectic, time-reversible): it still grows (x1e4 in 0.4 s at
+    dt = 0.1 ms, 0.5 m elements; parametric resonance of the discrete map with the
+    joints' passage through the mesh), so the high-frequency dissipation of rho_inf < 1 is
+    needed (docs/mem.md section 6)."""
+    t, E = free_vibration_energy(0.5, duration=0.4, dt=1.0e-4, rho_inf=1.0, record_every=10)
+    assert E.max() > 10.0
+
+
+def _free_vibration_energy(k_c, V, element_length, dt, t_end=0.2, rho_inf=0.8):
+    """The Newmark-form generalised-alpha free vibration of the earlier checks (100 m
+    domain behind the car), relative energy history."""
+    return free_vibration_energy(element_length, speed=V, duration=t_end, dt=dt,
+                                 rho_inf=rho_inf, scheme='alpha', domain_behind=100.0,
+                                 k_c=k_c)[1]
 
 
 def test_continuous_free_vibration_keeps_physical_energy():

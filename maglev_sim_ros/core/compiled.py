@@ -49,9 +49,10 @@ except ImportError:  # pragma: no cover
 #: status codes of :func:`advance`
 OK, SINGULAR_NEWTON, NONFINITE_FORCES, GAP_CLOSED, NONFINITE_STATE = 0, 1, 2, 3, 4
 
-# layout of the ``coef`` vector: Newmark a0..a7, the generalised-alpha weights
-A0, A1, A2, A3, A4, A5, A6, A7, CM, CF, AM, AF = range(12)
-N_COEF = 12
+# layout of the ``coef`` vector: Newmark a0..a7, the generalised-alpha weights, then the
+# guideway's momentum-form scheme (MOM = 1 to use it; newmark.MomentumAlphaCoefficients)
+A0, A1, A2, A3, A4, A5, A6, A7, CM, CF, AM, AF, MOM, MB, MG1, ME1, MK, MAM, MAF = range(19)
+N_COEF = 19
 # layout of the ``mag`` vector (magnet law)
 (H0, F_E0, C_I, C_H, I0, K_H, K_V, K_A, I_MIN, I_MAX, K0, H_FLOOR, NONLINEAR, H_CONTACT,
  AFFINE, TOL) = range(16)
@@ -383,24 +384,31 @@ def _magnet_law(mag, h, yd, ydd, currents, use_currents, i_out, clipped, Fh, dF_
 @_jit
 def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, work, ints,
             gap, defl, gap_rate, vel, acc, cur, force, mid,
-            TM, TC, TK, runs, crows, ccols, cvals, kl, ku, lu, piv, Fg, idx, vals, riv,
+            TM, TC, TK, TG, runs, crows, ccols, cvals, kl, ku, lu, piv, Fg, idx, vals, riv,
             rvv, riu, rvu, mid_idx, mid_vals,
-            u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1,
-            z, dz, V1, currents, use_currents, F):
+            u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1, gp, gpd, gf, gp1, gpd1, gf1,
+            z, dz, V1, Vf, currents, use_currents, F):
     """One step after the guideway operator is known; see the module docstring.
 
     The arguments come in four groups, so that the caller can keep the first two as
     tuples: what is fixed for a stepper (coefficients, vehicle matrices, scratch, the
     output arrays), what is fixed for a guideway configuration, the states, the step's
     inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (``M``, ``C``,
-    ``K`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``runs`` and corrections
-    ``crows``, ``ccols``, ``cvals``; ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
+    ``K``, ``G`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``TG``, ``runs`` and
+    corrections ``crows``, ``ccols``, ``cvals`` (4 rows; ``G`` read only by the momentum
+    scheme); ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
     ``idx``, ``vals``; rate rows ``riv``, ``rvv``, ``riu``, ``rvu``; mid-span row
     ``mid_idx``, ``mid_vals``, may be empty), the states at the
     step's start (``u``, ``ud``, ``udd`` in the step's coordinates; ``q``, ``qd``,
     ``qdd``), the vehicle's matrices, the irregularity ``z`` (m) and its slope ``dz`` under
     the magnets at the step's end, the speed ``V1`` (m/s) there, the given currents (A) if
-    ``use_currents``, and the forces ``F`` (N) of the last step as Newton's start.
+    ``use_currents``, and the forces ``F`` (N) of the last step as Newton's start. With
+    ``coef[MOM]`` the guideway steps by the momentum scheme (``stepper.py``,
+    ``newmark.MomentumAlphaCoefficients``): its state is ``u, ud, p, pd, f`` (coordinates,
+    their rate, momentum ``gp``, its rate ``gpd``, force vector ``gf``; ``udd`` unused,
+    ``udd1`` set to 0), the matrices are those at ``t_{n+af}`` where the speed is ``Vf``,
+    and ``gp1, gpd1, gf1``
+    receive the new momentum, its rate and ``f = N F``; otherwise those six are not read.
 
     Writes the new states into ``u1, ud1, udd1, q1, qd1, qdd1``, the new forces into
     ``F`` and, on success only, the per-magnet outputs and the mid-span displacement
@@ -418,20 +426,36 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     nm = F.shape[0]
     nv = q.shape[0]
     # 1. guideway history and free response x0 = S^-1 r, r = M t_M + C t_C (- af K u)
-    tM, tC = t[:n], t[n:2 * n]
-    bm0, bm1, bm2 = cm * a0, cm * a2, cm * a3 - am
-    bc0, bc1, bc2 = cf * a1, cf * a4 - af, cf * a5
-    for i in range(n):
-        tM[i] = bm0 * u[i] + bm1 * ud[i] + bm2 * udd[i]
-        tC[i] = bc0 * u[i] + bc1 * ud[i] + bc2 * udd[i]
-        x0[i] = 0.0
-    parts_matvec2_add(TM, TC, runs, kl, ku, tM, tC, x0, 1.0)
-    sparse_matvec2_add(crows, ccols, cvals[0], cvals[1], tM, tC, x0, 1.0)
-    if af != 0.0:  # - af K u, as K u + 0 u
+    tM, tC, tG, tK = t[:n], t[n:2 * n], t[2 * n:3 * n], t[3 * n:4 * n]
+    momentum = coef[MOM] != 0.0
+    mb, mg1, me1, mk, mam, maf = (coef[MB], coef[MG1], coef[ME1], coef[MK], coef[MAM],
+                                  coef[MAF])
+    if momentum:  # r = c - M tM - C tC - Vf G tG - K tK
         for i in range(n):
-            tC[i] = 0.0
-        parts_matvec2_add(TK, TK, runs, kl, ku, u, tC, x0, -af)
-        sparse_matvec2_add(crows, ccols, cvals[2], cvals[2], u, tC, x0, -af)
+            aq = me1 * ud[i] - mam * mb * u[i]
+            tM[i] = mk * aq / maf
+            tC[i] = aq / maf
+            tG[i] = Vf * ((aq - mk * (1.0 - maf) * u[i]) / maf)
+            tK[i] = (1.0 - maf) / maf * u[i]
+            x0[i] = ((1.0 - maf) * gf[i] - me1 * gpd[i] + mk * gp[i]) / maf
+        parts_matvec2_add(TM, TC, runs, kl, ku, tM, tC, x0, -1.0)
+        sparse_matvec2_add(crows, ccols, cvals[0], cvals[1], tM, tC, x0, -1.0)
+        parts_matvec2_add(TG, TK, runs, kl, ku, tG, tK, x0, -1.0)
+        sparse_matvec2_add(crows, ccols, cvals[3], cvals[2], tG, tK, x0, -1.0)
+    else:
+        bm0, bm1, bm2 = cm * a0, cm * a2, cm * a3 - am
+        bc0, bc1, bc2 = cf * a1, cf * a4 - af, cf * a5
+        for i in range(n):
+            tM[i] = bm0 * u[i] + bm1 * ud[i] + bm2 * udd[i]
+            tC[i] = bc0 * u[i] + bc1 * ud[i] + bc2 * udd[i]
+            x0[i] = 0.0
+        parts_matvec2_add(TM, TC, runs, kl, ku, tM, tC, x0, 1.0)
+        sparse_matvec2_add(crows, ccols, cvals[0], cvals[1], tM, tC, x0, 1.0)
+        if af != 0.0:  # - af K u, as K u + 0 u
+            for i in range(n):
+                tC[i] = 0.0
+            parts_matvec2_add(TK, TK, runs, kl, ku, u, tC, x0, -af)
+            sparse_matvec2_add(crows, ccols, cvals[2], cvals[2], u, tC, x0, -af)
     band_lu_solve(lu, kl, ku, piv, x0)
     # scratch: the 8 x 8 Jacobian, then 8-vectors
     J = work[:nm * nm].reshape((nm, nm))
@@ -558,10 +582,29 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     band_lu_solve(lu, kl, ku, piv, u1, first)
     for i in range(n):
         u1[i] += x0[i]
-    for i in range(n):
-        udd1[i] = a0 * (u1[i] - u[i]) - a2 * ud[i] - a3 * udd[i]
-        ud1[i] = ud[i] + a6 * udd[i] + a7 * udd1[i]
-        total += u1[i] + ud1[i]
+    if momentum:
+        # ud1, then gp1 = (M qd_m - Vf G q_f - (1 - af) gp) / af, gpd1, gf1 = N F
+        for i in range(n):
+            ud1[i] = mb * (u1[i] - u[i]) - mg1 * ud[i]
+            tM[i] = (1.0 - mam) * ud[i] + mam * ud1[i]
+            tG[i] = -Vf * ((1.0 - maf) * u[i] + maf * u1[i])
+            gp1[i] = -(1.0 - maf) * gp[i]
+            udd1[i] = 0.0
+            gf1[i] = 0.0
+            total += u1[i] + ud1[i]
+        parts_matvec2_add(TM, TG, runs, kl, ku, tM, tG, gp1, 1.0)
+        sparse_matvec2_add(crows, ccols, cvals[0], cvals[3], tM, tG, gp1, 1.0)
+        for i in range(n):
+            gp1[i] *= 1.0 / maf
+            gpd1[i] = mb * (gp1[i] - gp[i]) - mg1 * gpd[i]
+        for k in range(nm):
+            for c in range(idx.shape[1]):
+                gf1[idx[k, c]] += F[k] * vals[k, c]
+    else:
+        for i in range(n):
+            udd1[i] = a0 * (u1[i] - u[i]) - a2 * ud[i] - a3 * udd[i]
+            ud1[i] = ud[i] + a6 * udd[i] + a7 * udd1[i]
+            total += u1[i] + ud1[i]
     if not math.isfinite(total):
         ints[0] = NONFINITE_STATE
         return

@@ -577,7 +577,10 @@ class CoupledStepper:
         nm, mp = self.nm, self.scenario.magnet
         coef = np.zeros(compiled.N_COEF)
         coef[:8] = (nm.a0, nm.a1, nm.a2, nm.a3, nm.a4, nm.a5, nm.a6, nm.a7)
-        coef[8:] = (self._cm, self._cf, self.alpha_m, self.alpha_f)
+        coef[8:12] = (self._cm, self._cf, self.alpha_m, self.alpha_f)
+        if self.momentum:
+            ma = self.ma
+            coef[12:] = (1.0, ma.b, ma.g1, ma.e1, ma.k, ma.alpha_m, ma.alpha_f)
         mg = self.magnets
         mag = np.zeros(compiled.N_MAG)
         mag[:] = (mp.h0, mg.F_e0, mg.C_i, mg.C_h, mp.i0, mp.k_h, mp.k_v, mp.k_a, mp.i_min,
@@ -585,7 +588,9 @@ class CoupledStepper:
                   self._affine_force, self._newton_abs_tol)
         n, nv = self.guideway.n_dof, self.vehicle.n_dof
         self._c_coef, self._c_mag = coef, mag
-        self._c_t, self._c_x0 = np.zeros(2 * n), np.zeros(n)
+        self._c_t, self._c_x0 = np.zeros(4 * n), np.zeros(n)
+        # the momentum scheme's state, or arrays the kernel does not read (Newmark)
+        self._c_unused = tuple(np.zeros(n) for _ in range(6))
         self._c_work = np.zeros(compiled.work_size(N_MAGNETS))
         self._c_ints = np.zeros(5, dtype=np.int64)
         self._c_F = np.zeros(N_MAGNETS)
@@ -622,8 +627,12 @@ class CoupledStepper:
         mid = self._c_no_mid if op.mid_rows is None else (
             np.ascontiguousarray(op.mid_rows[0], dtype=np.int64),
             np.ascontiguousarray(op.mid_rows[1], dtype=float))
+        templates, values = parts.templates, parts.values
+        if len(templates) == 3:  # no G (read only by the momentum scheme): stand-ins
+            templates = (*templates, templates[2])
+            values = np.vstack([values, np.zeros((1, values.shape[1]))])
         return op._replace(kernel_args=(
-            *parts.templates, parts.runs, parts.rows, parts.cols, parts.values, gw.kl, gw.ku,
+            *templates, parts.runs, parts.rows, parts.cols, values, gw.kl, gw.ku,
             *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid))
 
     #: how closely the unpivoted factors' ``S^-1 N`` must match LAPACK's (relative)
@@ -664,10 +673,13 @@ class CoupledStepper:
         F[:] = self._F
         ints = self._c_ints
         use_currents = currents is not None
+        mom = ((self._p, self._pd, self._f) + self._spare_m) if self.momentum else \
+            self._c_unused
         compiled.advance(
             *self._c_fixed, *op.kernel_args,
             self.u, self.ud, self.udd, u1, ud1, udd1, self.q, self.qd, self.qdd, q1, qd1, qdd1,
-            z, z if self._smooth else self.irregularity.dz_dX(X1), V1,
+            *mom, z, z if self._smooth else self.irregularity.dz_dX(X1), V1,
+            self.guideway.V if self.momentum else V1,
             currents if use_currents else self._c_no_currents, use_currents, F)
         status = int(ints[0])
         if status != compiled.OK:
@@ -688,6 +700,8 @@ class CoupledStepper:
         self.q, self.qd, self.qdd = q1, qd1, qdd1
         self._spare = (self.u, self.ud, self.udd)
         self.u, self.ud, self.udd = u1, ud1, udd1
+        if self.momentum:
+            self._commit_momentum()
         self._c_F, self._F = self._F, F
         n_clip = n_given + int(ints[2])
         self.n_steps += 1

@@ -158,3 +158,103 @@ def parameter_sweep(scenario: Scenario, name: str, values, spans: float = 4.0,
     return {'parameter': name, 'values': list(values), 'max_car_body_accel_m_s2': peaks,
             'max_midspan_disp_m': mids, 'min_gap_m': gaps, 'settle_spans': settle_spans,
             'spans': spans}
+
+
+#: element lengths (m) of the ``study energy`` runs
+ENERGY_ELEMENT_LENGTHS = (0.5, 0.25)
+
+
+def free_vibration_energy(element_length: float, speed: float = 150.0,
+                          duration: float = 2.0, dt: float = 5.0e-4, rho_inf: float = 0.9,
+                          scheme: str = 'momentum', domain_behind: float | None = None,
+                          k_c: float = 0.0, record_every: int = 1) -> tuple:
+    """Physical energy of a hinged span vibrating freely while it travels through the
+    moving mesh (``docs/mem.md``, section 6).
+
+    The Shanghai girder (``GuidewayParams`` defaults: ``L``, ``rho_A``, ``EI``, bearings
+    ``k_b = 3.2e10`` N/m) with joints of ``k_c`` (N m/rad, default 0: hinged), undamped;
+    span 9 starts from its static shape under a 1 MN force at its mid-span, the material at
+    rest, with that mid-span 30 m behind the car-body centre, and streams backward through
+    the mesh at ``speed`` (m/s) for ``duration`` (s), no force. The domain reaches
+    ``domain_behind`` (m; default ``60 + 2.5 speed duration``, so that the vibrating span
+    and the waves it sends along the hinged chain stay clear of the clamped rear end, whose
+    motion through the material would do work on it) behind and 50 m ahead of the car.
+    ``scheme``: ``'momentum'`` (the moving frame's default, ``rho_inf``) or ``'newmark'``
+    (average acceleration) or ``'alpha'`` (generalised-alpha of the Newmark form with
+    ``rho_inf``), see :func:`~maglev_sim_ros.core.moving_force.run_moving_forces`.
+
+    Returns ``(t, ratio)``: times (s) and the physical energy (material-velocity kinetic,
+    strain, bearing and joint-spring energy) relative to its start, every ``record_every``
+    steps.
+    """
+    import scipy.linalg
+    from .mem import MovingFrameGuideway
+    from .moving_force import run_moving_forces
+    from .newmark import banded_matvec
+    from .params import GuidewayParams
+    if domain_behind is None:
+        domain_behind = 60.0 + 2.5 * speed * duration
+    p = GuidewayParams(k_c=k_c, k_b=3.2e10, element_length=element_length,
+                       domain_behind=domain_behind, domain_ahead=50.0)
+    g = MovingFrameGuideway(p, rayleigh=(0.0, 0.0))
+    L = p.L
+    s0 = 9.5 * L + 30.0
+    g.set_motion(s0, speed, 0.0)
+    f = np.zeros(g.n_dof)
+    idx, vals = g.rows_at_x([9.5 * L - s0])
+    np.add.at(f, idx[0], 1.0e6 * vals[0])
+    u = scipy.linalg.solve_banded((g.kl, g.ku), g.static_banded_stiffness(), f)
+    v = g.rest_rates(u)
+    M, C, K = g.banded_matrices()
+    a = scipy.linalg.solve_banded((g.kl, g.ku), M, -banded_matvec(C, g.kl, g.ku, v)
+                                  - banded_matvec(K, g.kl, g.ku, u))
+    E0 = g.energy(u, v)[0]
+    n_steps = int(round(duration / dt))
+    calls = [0]
+
+    def energy(m, uu, vv, aa):
+        k = calls[0]
+        calls[0] += 1
+        return m.energy(uu, vv)[0] if k % record_every == 0 else np.nan
+
+    options = {'newmark': {}, 'alpha': {'rho_inf': rho_inf},
+               'momentum': {'scheme': 'momentum', 'rho_inf': rho_inf}}
+    if scheme not in options:
+        raise ValueError(f"free_vibration_energy: scheme must be one of "
+                         f"{', '.join(options)}, got {scheme!r}")
+    r = run_moving_forces(g, [0.0], [0.0], speed, dt, n_steps, s0=s0, initial=(u, v, a),
+                          record={'E': energy}, **options[scheme])
+    E = np.asarray(r.extra['E'], dtype=float)
+    keep = np.arange(0, n_steps + 1, record_every)
+    return keep * dt, E[keep] / E0
+
+
+def energy_study(quick: bool = False, dt: float = 5.0e-4, rho_inf: float = 0.9) -> tuple:
+    """The ``study energy`` computation: :func:`free_vibration_energy` at 150 m/s for each
+    of :data:`ENERGY_ELEMENT_LENGTHS`, 2 s (``quick``: 0.5 s), with the moving frame's
+    momentum scheme.
+
+    Returns ``(results, parameters)``: ``results`` has ``element_length_m``,
+    ``duration_s``, ``max_energy_error`` (max ``|E/E0 - 1|`` over the run, per element
+    length) and the histories ``t_s``, ``energy_ratio`` (one list per element length,
+    every 5 ms).
+    """
+    duration = 0.5 if quick else 2.0
+    every = max(1, int(round(5.0e-3 / dt)))
+    results = {'element_length_m': [], 'duration_s': duration, 'max_energy_error': [],
+               't_s': None, 'energy_ratio': []}
+    for el in ENERGY_ELEMENT_LENGTHS:
+        t, ratio = free_vibration_energy(el, duration=duration, dt=dt, rho_inf=rho_inf,
+                                         record_every=every)
+        results['element_length_m'].append(el)
+        results['max_energy_error'].append(float(np.max(np.abs(ratio - 1.0))))
+        results['t_s'] = t.tolist()
+        results['energy_ratio'].append(ratio.tolist())
+    parameters = {'speed_m_s': 150.0, 'dt_s': dt, 'k_c_N_m_rad': 0.0, 'k_b_N_m': 3.2e10,
+                  'damping': 'none', 'integrator': f'moving frame, momentum-form '
+                                                   f'generalised-alpha rho_inf = {rho_inf}',
+                  'start': 'span 9 in its static shape under 1 MN at mid-span, material '
+                           'at rest, 30 m behind the car-body centre',
+                  'domain_behind_m': 60.0 + 2.5 * 150.0 * duration, 'domain_ahead_m': 50.0,
+                  'energy': 'material-velocity kinetic + strain + bearings + joint springs'}
+    return results, parameters

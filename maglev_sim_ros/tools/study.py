@@ -6,6 +6,7 @@ Every subcommand that takes ``--out DIR`` writes ``DIR/<name>.json`` as
     study sim [--scenario NAME] [--solver mem|fem] [--duration S] [--speed-kmh V]
     study eigen --out DIR
     study moving-force --out DIR [--quick]
+    study energy --out DIR [--quick]
     study compare --out DIR [--quick]
     study speed-sweep --out DIR [--quick]
     study sweep --param NAME --values V [V ...] --out DIR [--speed-kmh V]
@@ -129,6 +130,26 @@ def cmd_moving_force(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- energy
+def cmd_energy(args) -> int:
+    from ..core.studies import energy_study
+    res, parameters = energy_study(quick=args.quick)
+    _write(args.out, 'energy', parameters, res)
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for el, ratio in zip(res['element_length_m'], res['energy_ratio']):
+        ax.plot(res['t_s'], 100.0 * (np.asarray(ratio) - 1.0), label=f'{el:g} m elements')
+    ax.set_xlabel('time, s')
+    ax.set_ylabel('physical energy E / E0 - 1, %')
+    ax.set_title('hinged span vibrating freely, travelling through the mesh at 150 m/s')
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, 'energy.png'), dpi=100)
+    print(json.dumps({k: res[k] for k in ('element_length_m', 'duration_s',
+                                          'max_energy_error')}))
+    return 0
+
+
 # ---------------------------------------------------------------------------- compare
 def cmd_compare(args) -> int:
     from ..core.studies import compare_solvers
@@ -238,6 +259,11 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument('--out', required=True)
     m.add_argument('--quick', action='store_true', help='fewer alphas, coarser steps')
     m.set_defaults(func=cmd_moving_force)
+    y = sub.add_parser('energy', help='free hinged span travelling through the moving mesh: '
+                       'physical energy over 2 s')
+    y.add_argument('--out', required=True)
+    y.add_argument('--quick', action='store_true', help='0.5 s instead of 2 s')
+    y.set_defaults(func=cmd_energy)
     c = sub.add_parser('compare', help='moving-frame solver against the land-fixed one')
     c.add_argument('--scenario', default='transrapid_shanghai')
     c.add_argument('--out', required=True)
