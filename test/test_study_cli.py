@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 
@@ -43,6 +44,25 @@ def test_moving_force_quick(tmp_path):
     assert len(res['daf_mem']) == len(res['daf_exact'])
     for exact, mem in zip(res['daf_exact'], res['daf_mem']):
         assert mem == pytest.approx(exact, rel=0.01)
+
+
+def test_energy_quick(tmp_path):
+    """``study energy --quick``: the free hinged span at 150 m/s for 0.5 s, 0.5 m and 0.25 m
+    elements, keeps its physical energy within 1 % (measured 0.04 % and 0.20 %); the JSON
+    has the documented keys and the plot is written."""
+    proc = study('energy', '--out', str(tmp_path), '--quick')
+    assert proc.returncode == 0, proc.stderr
+    doc = read(str(tmp_path), 'energy')
+    assert doc['study'] == 'energy' and doc['parameters']['speed_m_s'] == 150.0
+    res = doc['results']
+    assert res['element_length_m'] == [0.5, 0.25]
+    assert res['duration_s'] == 0.5
+    assert len(res['max_energy_error']) == 2
+    for err, ratio in zip(res['max_energy_error'], res['energy_ratio']):
+        assert 0.0 < err < 0.01
+        assert err == pytest.approx(np.max(np.abs(np.asarray(ratio) - 1.0)))
+        assert len(ratio) == len(res['t_s'])
+    assert res['t_s'][-1] == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize('args, words', [
