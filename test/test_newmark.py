@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from maglev_sim_ros.core.newmark import (NewmarkCoefficients, NewmarkLinearSystem,
+from maglev_sim_ros.core.newmark import (MomentumAlphaCoefficients, NewmarkCoefficients,
+                                         NewmarkLinearSystem,
                                          NewmarkStabilityWarning, banded_matvec,
                                          dense_to_banded)
 
@@ -391,3 +392,78 @@ def test_generalized_alpha_rejects_bad_rho():
     from maglev_sim_ros.core.newmark import GeneralizedAlphaCoefficients
     with pytest.raises(ValueError, match='rho_inf'):
         GeneralizedAlphaCoefficients(0.01, 1.5)
+
+
+# ------------------------------------------------------------------ momentum-form alpha
+def _momentum_run(M, C, G, K, V, q0, v0, dt, n, rho, f=None):
+    """``M q' = p + V G q``, ``p' + (C + V G) q' + K q = f(t)`` by MomentumAlphaCoefficients."""
+    c = MomentumAlphaCoefficients(dt, rho)
+    f = (lambda t: np.zeros(len(q0))) if f is None else f
+    q, qd = np.array(q0, dtype=float), np.array(v0, dtype=float)
+    p = M @ qd - V * G @ q
+    fn = f(0.0)
+    pd = fn - (C + V * G) @ qd - K @ q
+    out = [q.copy()]
+    S = c.effective_stiffness(M, C, K)
+    for k in range(1, n + 1):
+        f1 = f(k * dt)
+        q1 = np.linalg.solve(S, f1 + c.history(M, C, G, K, V, q, qd, p, pd, fn))
+        qd, p, pd = c.update(q1, q, qd, p, pd, M, G, V)
+        q, fn = q1, f1
+        out.append(q.copy())
+    return np.array(out)
+
+
+def test_momentum_alpha_at_rho_one_is_average_acceleration_newmark():
+    """Fixed matrices, no gyroscopic coupling, rho_inf = 1: the implicit midpoint rule on
+    (q, p), which for M q'' + C q' + K q = f is the trapezoidal rule, i.e. Newmark's
+    average acceleration (same effective matrix 4/dt^2 M + 2/dt C + K)."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((4, 4))
+    M = A @ A.T + 4 * np.eye(4)
+    K = np.diag([10.0, 40.0, 90.0, 160.0]) * 100.0
+    C = 0.01 * K + 0.1 * M
+    f = lambda t: np.array([np.sin(3 * t), 0.0, np.cos(5 * t), 1.0])  # noqa: E731
+    dt, n = 0.01, 300
+    q = _momentum_run(M, C, np.zeros((4, 4)), K, 0.0, np.ones(4), np.zeros(4), dt, n, 1.0, f)
+    nm = NewmarkLinearSystem(M, C, K, dt, u0=np.ones(4), f0=f(0.0))
+    ref = [nm.u.copy()] + [nm.step(f(k * dt)).copy() for k in range(1, n + 1)]
+    np.testing.assert_allclose(q, np.array(ref), rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize('rho', [1.0, 0.9, 0.5])
+def test_momentum_alpha_is_second_order_on_a_gyroscopic_system(rho):
+    """A damped gyroscopic system with the moving frame's structure (skew C part, V G in the
+    momentum): the error against the exact solution (matrix exponential of the first-order
+    form) falls at order 2 for every rho_inf."""
+    rng = np.random.default_rng(4)
+    n = 3
+    A = rng.standard_normal((n, n))
+    M = A @ A.T + n * np.eye(n)
+    G = rng.standard_normal((n, n))
+    V = 2.0
+    K = np.diag([50.0, 120.0, 300.0])
+    C = 0.02 * K - V * (G - G.T)
+    q0, v0 = np.array([1.0, -0.5, 0.2]), np.array([0.0, 1.0, 0.0])
+    # exact: with fixed matrices p' = M q'' - V G q', so M q'' + C q' + K q = 0; as
+    # x' = A x with x = (q, q')
+    Minv = np.linalg.inv(M)
+    Afo = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+    T = 1.0
+    exact = sla.expm(Afo * T) @ np.concatenate([q0, v0])
+    errs = []
+    dts = [0.02, 0.01, 0.005]
+    for dt in dts:
+        q = _momentum_run(M, C, G, K, V, q0, v0, dt, int(round(T / dt)), rho)
+        errs.append(np.abs(q[-1] - exact[:n]).max())
+    slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
+    assert 1.9 < slope < 2.2, (errs, slope)
+
+
+def test_momentum_alpha_rejects_bad_constants():
+    with pytest.raises(ValueError, match='rho_inf: must be in'):
+        MomentumAlphaCoefficients(0.01, 1.2)
+    with pytest.raises(ValueError, match='dt: must be finite'):
+        MomentumAlphaCoefficients(0.0, 0.9)
+    c = MomentumAlphaCoefficients(0.01, 1.0)
+    assert (c.alpha_m, c.alpha_f, c.gamma, c.k) == (0.5, 0.5, 0.5, pytest.approx(200.0))

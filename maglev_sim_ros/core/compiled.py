@@ -386,7 +386,7 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
             gap, defl, gap_rate, vel, acc, cur, force, mid,
             TM, TC, TK, TG, runs, crows, ccols, cvals, kl, ku, lu, piv, Fg, idx, vals, riv,
             rvv, riu, rvu, mid_idx, mid_vals,
-            u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1, gp, gpd, gf, gp1, gpd1, gf1,
+            u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1, gm, gm1,
             z, dz, V1, Vf, currents, use_currents, F):
     """One step after the guideway operator is known; see the module docstring.
 
@@ -396,7 +396,8 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (``M``, ``C``,
     ``K``, ``G`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``TG``, ``runs`` and
     corrections ``crows``, ``ccols``, ``cvals`` (4 rows; ``G`` read only by the momentum
-    scheme); ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
+    scheme, for which ``TC``, ``TK`` and their corrections hold ``k M + C + Vf G`` and
+    ``K - k Vf G`` instead); ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
     ``idx``, ``vals``; rate rows ``riv``, ``rvv``, ``riu``, ``rvu``; mid-span row
     ``mid_idx``, ``mid_vals``, may be empty), the states at the
     step's start (``u``, ``ud``, ``udd`` in the step's coordinates; ``q``, ``qd``,
@@ -405,10 +406,11 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     ``use_currents``, and the forces ``F`` (N) of the last step as Newton's start. With
     ``coef[MOM]`` the guideway steps by the momentum scheme (``stepper.py``,
     ``newmark.MomentumAlphaCoefficients``): its state is ``u, ud, p, pd, f`` (coordinates,
-    their rate, momentum ``gp``, its rate ``gpd``, force vector ``gf``; ``udd`` unused,
-    ``udd1`` set to 0), the matrices are those at ``t_{n+af}`` where the speed is ``Vf``,
-    and ``gp1, gpd1, gf1``
-    receive the new momentum, its rate and ``f = N F``; otherwise those six are not read.
+    their rate, and the rows of ``gm``: momentum, its rate, force vector; ``udd`` and
+    ``udd1`` unused), the matrices are those at ``t_{n+af}`` where the speed is ``Vf``,
+    and the rows of ``gm1``
+    receive the new momentum, its rate and ``f = N F``; otherwise ``gm``, ``gm1`` are not
+    read.
 
     Writes the new states into ``u1, ud1, udd1, q1, qd1, qdd1``, the new forces into
     ``F`` and, on success only, the per-magnet outputs and the mid-span displacement
@@ -430,18 +432,21 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     momentum = coef[MOM] != 0.0
     mb, mg1, me1, mk, mam, maf = (coef[MB], coef[MG1], coef[ME1], coef[MK], coef[MAM],
                                   coef[MAF])
-    if momentum:  # r = c - M tM - C tC - Vf G tG - K tK
+    gp, gpd, gf = gm[0], gm[1], gm[2]
+    gp1, gpd1, gf1 = gm1[0], gm1[1], gm1[2]
+    if momentum:
+        # r = c - M tM - C tC - Vf G tG - K tK (newmark.MomentumAlphaCoefficients) with the
+        # products gathered: here TC, TK hold A1 = k M + C + Vf G and A2 = K - k Vf G
+        # (stepper._kernel_args), so r = c - A1 (aq / af) - A2 ((1 - af) / af u)
+        r_af = 1.0 / maf
+        c_u = (1.0 - maf) * r_af
+        c_p, c_pd = mk * r_af, me1 * r_af
         for i in range(n):
-            aq = me1 * ud[i] - mam * mb * u[i]
-            tM[i] = mk * aq / maf
-            tC[i] = aq / maf
-            tG[i] = Vf * ((aq - mk * (1.0 - maf) * u[i]) / maf)
-            tK[i] = (1.0 - maf) / maf * u[i]
-            x0[i] = ((1.0 - maf) * gf[i] - me1 * gpd[i] + mk * gp[i]) / maf
-        parts_matvec2_add(TM, TC, runs, kl, ku, tM, tC, x0, -1.0)
-        sparse_matvec2_add(crows, ccols, cvals[0], cvals[1], tM, tC, x0, -1.0)
-        parts_matvec2_add(TG, TK, runs, kl, ku, tG, tK, x0, -1.0)
-        sparse_matvec2_add(crows, ccols, cvals[3], cvals[2], tG, tK, x0, -1.0)
+            tC[i] = (me1 * ud[i] - mam * mb * u[i]) * r_af
+            tK[i] = c_u * u[i]
+            x0[i] = c_u * gf[i] - c_pd * gpd[i] + c_p * gp[i]
+        parts_matvec2_add(TC, TK, runs, kl, ku, tC, tK, x0, -1.0)
+        sparse_matvec2_add(crows, ccols, cvals[1], cvals[2], tC, tK, x0, -1.0)
     else:
         bm0, bm1, bm2 = cm * a0, cm * a2, cm * a3 - am
         bc0, bc1, bc2 = cf * a1, cf * a4 - af, cf * a5
@@ -589,13 +594,13 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
             tM[i] = (1.0 - mam) * ud[i] + mam * ud1[i]
             tG[i] = -Vf * ((1.0 - maf) * u[i] + maf * u1[i])
             gp1[i] = -(1.0 - maf) * gp[i]
-            udd1[i] = 0.0
             gf1[i] = 0.0
             total += u1[i] + ud1[i]
         parts_matvec2_add(TM, TG, runs, kl, ku, tM, tG, gp1, 1.0)
         sparse_matvec2_add(crows, ccols, cvals[0], cvals[3], tM, tG, gp1, 1.0)
+        r_af = 1.0 / maf
         for i in range(n):
-            gp1[i] *= 1.0 / maf
+            gp1[i] *= r_af
             gpd1[i] = mb * (gp1[i] - gp[i]) - mg1 * gpd[i]
         for k in range(nm):
             for c in range(idx.shape[1]):

@@ -274,6 +274,7 @@ class CoupledStepper:
         self._const_factors = None  # the compiled kernel's factors of constant matrices
         self._no_pivots = np.zeros(0, dtype=np.int32)
         self._op_cache: dict = {}
+        self._momentum_templates = None  # (the parts' M template, V, combined): _kernel_args
         self._gw_tmp, self._gw_hist = np.zeros(n), np.zeros(n)
         self.n_operator_reuses = 0
         self.out = StepOutputs()
@@ -395,11 +396,12 @@ class CoupledStepper:
         f = np.zeros(n)
         np.add.at(f, idx, self._F[:, None] * vals)
         mv = lambda B, x: _gbmv(n, n, kl, ku, 1.0, B, x)  # noqa: E731
-        self._p = mv(M, self.ud) - self.V * mv(G, self.u)
-        self._pd = f - mv(C, self.ud) - self.V * mv(G, self.ud) - mv(K, self.u)
-        self._f = f
+        # rows p, p', f of one array (one argument of the compiled step), and a spare
+        self._m, self._m1 = np.zeros((3, n)), np.zeros((3, n))
+        self._m[0] = mv(M, self.ud) - self.V * mv(G, self.u)
+        self._m[1] = f - mv(C, self.ud) - self.V * mv(G, self.ud) - mv(K, self.u)
+        self._m[2] = f
         self.udd = np.zeros(n)  # not part of the momentum scheme's state
-        self._spare_m = (np.zeros(n), np.zeros(n), np.zeros(n))
 
     # ------------------------------------------------------------------ inputs
     def _check_speed(self, speed) -> float:
@@ -450,7 +452,7 @@ class CoupledStepper:
             # matrices at t_{n+af}, the state at t_n mapped into their layout
             tf = self.ma.alpha_f * dt
             gw.set_motion(self.s + tf * (self.V + 0.5 * A * tf), self.V + A * tf, A)
-            gw.remap_momentum_state(u, ud, self._p, self._pd, self._f, self.s, self.V)
+            gw.remap_momentum_state(u, ud, *self._m, self.s, self.V)
             self._end = (s1, V1)
         else:
             gw.set_motion(s1, V1, A)
@@ -544,7 +546,6 @@ class CoupledStepper:
         u1 += x0
         if self.momentum:
             self._momentum_update(M, op.G, gw.V, u1, ud1, F, idx, vals)
-            udd1[:] = 0.0
         else:
             np.subtract(u1, u, out=udd1)
             udd1 *= nm.a0
@@ -590,7 +591,7 @@ class CoupledStepper:
         self._c_coef, self._c_mag = coef, mag
         self._c_t, self._c_x0 = np.zeros(4 * n), np.zeros(n)
         # the momentum scheme's state, or arrays the kernel does not read (Newmark)
-        self._c_unused = tuple(np.zeros(n) for _ in range(6))
+        self._c_unused = (np.zeros((3, n)), np.zeros((3, n)))
         self._c_work = np.zeros(compiled.work_size(N_MAGNETS))
         self._c_ints = np.zeros(5, dtype=np.int64)
         self._c_F = np.zeros(N_MAGNETS)
@@ -631,6 +632,20 @@ class CoupledStepper:
         if len(templates) == 3:  # no G (read only by the momentum scheme): stand-ins
             templates = (*templates, templates[2])
             values = np.vstack([values, np.zeros((1, values.shape[1]))])
+        elif self.momentum:
+            # the kernel's history reads A1 = k M + C + V G and A2 = K - k V G (one band
+            # pass instead of two); the templates at one speed are shared by every phase,
+            # so they are combined once per speed
+            k, V = self.ma.k, gw.V
+            memo = self._momentum_templates
+            if memo is None or memo[0] is not templates[0] or memo[1] != V:
+                tM, tC, tK, tG = templates
+                combined = (tM, np.array(k * tM + tC + V * tG, order='C'),
+                            np.array(tK - k * V * tG, order='C'), tG)
+                memo = self._momentum_templates = (tM, V, combined)
+            templates = memo[2]
+            values = np.array([values[0], k * values[0] + values[1] + V * values[3],
+                               values[2] - k * V * values[3], values[3]], order='C')
         return op._replace(kernel_args=(
             *templates, parts.runs, parts.rows, parts.cols, values, gw.kl, gw.ku,
             *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid))
@@ -673,8 +688,7 @@ class CoupledStepper:
         F[:] = self._F
         ints = self._c_ints
         use_currents = currents is not None
-        mom = ((self._p, self._pd, self._f) + self._spare_m) if self.momentum else \
-            self._c_unused
+        mom = (self._m, self._m1) if self.momentum else self._c_unused
         compiled.advance(
             *self._c_fixed, *op.kernel_args,
             self.u, self.ud, self.udd, u1, ud1, udd1, self.q, self.qd, self.qdd, q1, qd1, qdd1,
@@ -718,7 +732,7 @@ class CoupledStepper:
         history`) with BLAS band products, into the preallocated buffer."""
         ma = self.ma
         kl, ku = self.guideway.kl, self.guideway.ku
-        tM, tC, tG, tK, c = ma.history_vectors(self.u, self.ud, self._p, self._pd, self._f)
+        tM, tC, tG, tK, c = ma.history_vectors(self.u, self.ud, *self._m)
         r = self._gw_hist
         n = len(r)
         r[:] = c
@@ -735,8 +749,8 @@ class CoupledStepper:
         gw = self.guideway
         kl, ku, n = gw.kl, gw.ku, gw.n_dof
         am, af = ma.alpha_m, ma.alpha_f
-        u, ud, p, pd = self.u, self.ud, self._p, self._pd
-        p1, pd1, f1 = self._spare_m
+        u, ud, (p, pd, _) = self.u, self.ud, self._m
+        p1, pd1, f1 = self._m1
         np.subtract(u1, u, out=ud1)
         ud1 *= ma.b
         _axpy(ud, ud1, a=-ma.g1)
@@ -754,8 +768,7 @@ class CoupledStepper:
 
     def _commit_momentum(self) -> None:
         """Swap the momentum scheme's new state in (after a successful step)."""
-        self._spare_m, (self._p, self._pd, self._f) = (self._p, self._pd, self._f), \
-            self._spare_m
+        self._m, self._m1 = self._m1, self._m
 
     def _effective_guideway(self, M, C, K):
         """The guideway's effective matrix: :meth:`_effective`, or the momentum scheme's
