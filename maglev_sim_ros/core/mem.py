@@ -281,6 +281,7 @@ class MovingFrameGuideway(GuidewayModel):
     compiled_remap = False
     #: the matrices of the momentum-form scheme (:meth:`use_momentum_form`)
     momentum_form = False
+    _momentum_af = 0.5
 
     def __init__(self, params, vehicle=None, magnet_offsets=None, element_length=None,
                  domain_behind=None, domain_ahead=None, rayleigh=None):
@@ -626,15 +627,16 @@ class MovingFrameGuideway(GuidewayModel):
                          np.ascontiguousarray(j, dtype=np.int64),
                          np.array(v[list(keep)], order='C'))
 
-    def use_momentum_form(self, on=True):
+    def use_momentum_form(self, on=True, alpha_f=0.5):
         """Give the matrices of the momentum-form scheme (``on``) or of the Newmark form.
 
         The momentum form (:class:`~maglev_sim_ros.core.newmark.MomentumAlphaCoefficients`)
         integrates ``M q' = p + V G q``, ``p' + (C + V G) q' + K q = f``: its ``C`` has no
         ``M' = -V dM/dx_j`` and its ``K`` no ``-V G'`` and ``-A G`` (the momentum carries
         them); :meth:`gyro_matrix` gives ``G``, and :meth:`band_parts` a fourth template
-        (``G``). Nothing else changes.
+        (``G``). ``alpha_f``: the scheme's ``af``, for :meth:`max_speed`. Nothing else changes.
         """
+        self._momentum_af = float(alpha_f)
         on = bool(on)
         if on != self.momentum_form:
             self.momentum_form = on
@@ -725,8 +727,8 @@ class MovingFrameGuideway(GuidewayModel):
     def rows_at_position(self, offsets, s):
         """:meth:`shape_rows` in the current layout, the joints where they are when the car
         body is at ``s`` (m): the momentum-form step keeps the layout of ``t_{n+af}`` for
-        its state at ``t_{n+1}``. ``|xi|`` up to 1 (a joint within its patch) is exact; the
-        speed limit :meth:`max_speed` keeps it there."""
+        its state at ``t_{n+1}``. Exact while the joints stay within their patches (``|xi|
+        <= 1``), which the speed limit :meth:`max_speed` ensures."""
         x = np.atleast_1d(np.asarray(offsets, dtype=float))
         self.rows_at_x(x)  # the range check
         return self._rows_of(x, beam.hermite_shape, 'psi', self._xi_at(s))
@@ -833,8 +835,16 @@ class MovingFrameGuideway(GuidewayModel):
         """``1.2 h / dt`` (m/s): much faster, a joint crosses more than an element per step,
         which the step does not integrate stably. Measured with 0.25 m elements: 600 km/h
         diverges at dt = 2 ms (V dt = 1.33 h) and is fine at 1 ms (0.67 h); the paper's
-        Tongji case moves 1.01 h per step and agrees with the land-fixed model."""
-        return 1.2 * self.h / dt
+        Tongji case moves 1.01 h per step and agrees with the land-fixed model.
+
+        In the momentum form the state at the step's end is kept in the layout of
+        ``t_{n+af}``; its joints stay within their patches (``|xi| <= 1``) while ``V dt <=
+        h / (2 (1 - af))`` (1.055 h at ``rho_inf = 0.9``, h at 1), which then bounds the
+        speed when it is the smaller."""
+        factor = 1.2
+        if self.momentum_form and self._momentum_af < 1.0:
+            factor = min(factor, 0.5 / (1.0 - self._momentum_af))
+        return factor * self.h / dt
 
     def configuration_key(self):
         """What the matrices and rows depend on: the supports' phase in the mesh, V and A.

@@ -239,7 +239,7 @@ def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, 
     coef = MomentumAlphaCoefficients(dt, rho_inf)
     af = coef.alpha_f
     kl, ku, n = model.kl, model.ku, model.n_dof
-    model.use_momentum_form(True)
+    model.use_momentum_form(True, af)
     names, probes = _record_items(record)
     res = MovingForceResult(t=t, s=s, V=V, A=A, dt=float(dt))
     if 'midspan' in names:

@@ -242,7 +242,8 @@ class CoupledStepper:
                          and hasattr(guideway, 'use_momentum_form'))
         self.ma = MomentumAlphaCoefficients(sim.dt, sim.mem_rho_inf) if self.momentum else None
         if hasattr(guideway, 'use_momentum_form'):
-            guideway.use_momentum_form(self.momentum)
+            guideway.use_momentum_form(self.momentum,
+                                       self.ma.alpha_f if self.momentum else 0.5)
         self.offsets = np.asarray(self.vehicle.magnet_offsets, dtype=float)
         self.mdofs = np.asarray(self.vehicle.magnet_dofs)
         self.h0 = scenario.magnet.h0
