@@ -234,3 +234,35 @@ def test_band_parts_are_the_banded_matrices(k_c):
         assert len(parts.runs) <= model.N_s + 2  # a run per span (or one: continuous)
         assert len(parts.rows) < 0.1 * bands[0].size  # the corrections are a few entries
     assert len(seen) == 1  # one set of templates per speed, shared by the phases
+
+
+@pytest.mark.parametrize('shift', [-0.7, -0.4, 0.3, 0.7])
+def test_rows_at_another_position_are_the_remapped_field(shift):
+    """The momentum scheme evaluates its end-of-step state in the layout of t_{n+af}, the
+    joints moved on by up to 1.07 h (``rows_at_position``, ``|xi|`` beyond 1 included):
+    the deflection and its rate under points fixed in the mesh equal those of the same
+    state mapped exactly into the layout of the new position, at every point."""
+    p = GuidewayParams(k_c=0.0, element_length=0.5, domain_behind=30.0, domain_ahead=30.0)
+    g = MovingFrameGuideway(p)
+    V = 150.0
+    s_a = -g.x0 - 0.5 * g.h + 3 * g.L + 7 * g.h + 0.45 * g.h * np.sign(shift)
+    g.start(s_a, V)
+    s_b = s_a - shift * g.h * 2.0                   # joints move by -2 shift h (x_j = jL - s)
+    assert abs(g._xi_at(s_b)) > 1.0 or abs(shift) < 0.5
+    rng = np.random.default_rng(1)
+    q, qd = rng.standard_normal((2, g.n_dof)) * 1e-3
+    x = np.linspace(g.x0 + 1, g.xN - 1, 4001)
+
+    def field(rows, rate_rows, q, qd):
+        idx, vals = rows
+        iv, vv, iu, vu = rate_rows
+        return (np.einsum('kp,kp->k', vals, q[idx]),
+                np.einsum('kp,kp->k', vv, qd[iv]) + np.einsum('kp,kp->k', vu, q[iu]))
+    w_a, r_a = field(g.rows_at_position(x, s_b), g.rate_rows_at_position(x, s_b, V), q, qd)
+    z = np.zeros(g.n_dof)
+    g.set_motion(s_b, V, 0.0)
+    qb, qdb = q.copy(), qd.copy()
+    g.remap_momentum_state(qb, qdb, z.copy(), z.copy(), z.copy(), s_b, V)
+    w_b, r_b = field(g.rows_at_x(x), g.rate_rows(x), qb, qdb)
+    assert np.abs(w_a - w_b).max() < 1e-12 * np.abs(w_b).max()
+    assert np.abs(r_a - r_b).max() < 1e-10 * np.abs(r_b).max()

@@ -184,7 +184,7 @@ def controller(peer, answer):
     (['-p', 'dt:=-1.0'], 'dt: must be in [0, 0.1]'),
     (['-p', 'mode:=lockstep'], "controller: must be 'external' in mode lockstep"),
     (['-p', 'current_limits:=[50.0, 10.0]'], 'current_limits: must satisfy'),
-    (['-p', 'dt:=0.003'], 'max_speed: must be <= 87.96'),  # 1.055 h / dt (momentum scheme)
+    (['-p', 'dt:=0.003'], 'max_speed: must be <= 100 m/s'),
 ])
 def test_a_bad_start_up_parameter_exits_2_with_one_line(args, first):
     _need(SIM)

@@ -242,17 +242,11 @@ def test_start_position_over_midspan():
     assert (s0 / sc.guideway.L) % 1.0 == pytest.approx(0.5)
 
 
-@pytest.mark.parametrize('scheme, factor', [('momentum_alpha', 0.5 * 1.9 / 0.9),
-                                             ('newmark', 1.2)])
-def test_moving_frame_refuses_speeds_that_skip_an_element_per_step(scheme, factor):
-    """1.2 h / dt; the momentum scheme keeps its end-of-step state in the layout of
-    t_{n+af}, whose joints stay in their patches up to V dt = h / (2 (1 - af)) = 1.055 h
-    (rho_inf = 0.9, af = 1/1.9)."""
-    sc = load_scenario('transrapid_shanghai').with_values(**{'simulation.dt': 0.002,
-                                                             'simulation.mem_scheme': scheme})
+def test_moving_frame_refuses_speeds_that_skip_an_element_per_step():
+    sc = load_scenario('transrapid_shanghai').with_values(**{'simulation.dt': 0.002})
     st = make_stepper(sc)
     limit = st.guideway_speed_limit
-    assert limit == pytest.approx(factor * st.guideway.h / 0.002)
+    assert limit == pytest.approx(1.2 * st.guideway.h / 0.002)
     with pytest.raises(StepInputError, match='exceeds'):
         st.step(speed=limit * 1.01)
     assert st.n_steps == 0

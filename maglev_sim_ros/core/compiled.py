@@ -18,6 +18,10 @@ step after the guideway operator is known, in one compiled call:
    with the magnet forces, the Newmark update of both states into the spare buffers and
    the per-magnet outputs.
 
+With the moving frame's momentum scheme (``coef[MOM]``; ``newmark.MomentumAlphaCoefficients``,
+``docs/mem.md`` section 6) step 1 is one band pass over the gathered ``k M + C + V G`` and
+``K - k V G`` and step 4 adds one over ``M`` and ``G`` for the new momentum.
+
 It is a transcription of the NumPy path in ``stepper.py``, which stays the reference:
 ``test_compiled.py`` runs both on the same scenarios and requires the same outputs to
 round-off (the 8 x 8 solve and the sums are ordered differently, so not bit for bit).

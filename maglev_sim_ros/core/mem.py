@@ -694,10 +694,22 @@ class MovingFrameGuideway(GuidewayModel):
         k = np.clip(np.rint((g - jn[0]) / self.m).astype(int), 0, self.N_s - 1)
         y = x - self.node_x[jn[k]]
         inside = np.abs(y) < self.h
+        xi = self._xi if xi is None else float(xi)
         if inside.any():
-            f = patch_functions(y[inside], self._xi if xi is None else xi, self.h)
+            f = patch_functions(y[inside], xi, self.h)
             ridx[inside] = self.r_idx[k[inside]]
             rval[inside] = f[patch_function]
+        if abs(xi) > 1.0:
+            # the joint outside its patch (rows_at_position): the enrichment R - P_hat
+            # (section 5 of docs/mem.md) is then nonzero between the patch end and the
+            # joint too, where it is the ramp's distance to the joint, |x_j - x|
+            sign = 1.0 if xi > 0.0 else -1.0
+            band = ~inside & (sign * y >= self.h) & (sign * y < sign * xi * self.h)
+            if band.any():
+                d = sign * (xi * self.h - y[band])
+                ridx[band] = self.r_idx[k[band]]
+                rval[band] = {'psi': d, 'psi_j': np.full(d.shape, sign),
+                              'beta': np.zeros(d.shape)}[patch_function]
         return np.column_stack([idx, ridx]), np.column_stack([vals, rval])
 
     def rate_rows(self, offsets):
@@ -727,8 +739,8 @@ class MovingFrameGuideway(GuidewayModel):
     def rows_at_position(self, offsets, s):
         """:meth:`shape_rows` in the current layout, the joints where they are when the car
         body is at ``s`` (m): the momentum-form step keeps the layout of ``t_{n+af}`` for
-        its state at ``t_{n+1}``. Exact while the joints stay within their patches (``|xi|
-        <= 1``), which the speed limit :meth:`max_speed` ensures."""
+        its state at ``t_{n+1}``. Exact for ``|xi| < 3/2``: a joint beyond its patch's end
+        (``|xi| > 1``, possible near the speed limit) has its enrichment continued to it."""
         x = np.atleast_1d(np.asarray(offsets, dtype=float))
         self.rows_at_x(x)  # the range check
         return self._rows_of(x, beam.hermite_shape, 'psi', self._xi_at(s))
@@ -835,16 +847,11 @@ class MovingFrameGuideway(GuidewayModel):
         """``1.2 h / dt`` (m/s): much faster, a joint crosses more than an element per step,
         which the step does not integrate stably. Measured with 0.25 m elements: 600 km/h
         diverges at dt = 2 ms (V dt = 1.33 h) and is fine at 1 ms (0.67 h); the paper's
-        Tongji case moves 1.01 h per step and agrees with the land-fixed model.
-
-        In the momentum form the state at the step's end is kept in the layout of
-        ``t_{n+af}``; its joints stay within their patches (``|xi| <= 1``) while ``V dt <=
-        h / (2 (1 - af))`` (1.055 h at ``rho_inf = 0.9``, h at 1), which then bounds the
-        speed when it is the smaller."""
-        factor = 1.2
-        if self.momentum_form and self._momentum_af < 1.0:
-            factor = min(factor, 0.5 / (1.0 - self._momentum_af))
-        return factor * self.h / dt
+        Tongji case moves 1.01 h per step and agrees with the land-fixed model. (The
+        momentum form's state at the step's end, in the layout of ``t_{n+af}``, then has
+        its joints up to ``|xi| = 1/2 + 1.2 (1 - af)``, 1.07 at ``rho_inf = 0.9``, which
+        :meth:`rows_at_position` represents exactly.)"""
+        return 1.2 * self.h / dt
 
     def configuration_key(self):
         """What the matrices and rows depend on: the supports' phase in the mesh, V and A.

@@ -145,6 +145,8 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
     if scheme != 'newmark':
         raise ValueError(f"run_moving_forces: scheme must be 'newmark' or 'momentum', got "
                          f"{scheme!r}")
+    if hasattr(model, 'use_momentum_form'):  # the Newmark form's matrices
+        model.use_momentum_form(False)
     if rho_inf is None:
         coef = NewmarkCoefficients(dt, beta, gamma)
     else:
