@@ -593,18 +593,18 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
         u1[i] += x0[i]
     if momentum:
         # ud1, then gp1 = (M qd_m - Vf G q_f - (1 - af) gp) / af, gpd1, gf1 = N F
+        r_af = 1.0 / maf
+        c_p = -(1.0 - maf) * r_af
         for i in range(n):
             ud1[i] = mb * (u1[i] - u[i]) - mg1 * ud[i]
             tM[i] = (1.0 - mam) * ud[i] + mam * ud1[i]
             tG[i] = -Vf * ((1.0 - maf) * u[i] + maf * u1[i])
-            gp1[i] = -(1.0 - maf) * gp[i]
+            gp1[i] = c_p * gp[i]
             gf1[i] = 0.0
             total += u1[i] + ud1[i]
-        parts_matvec2_add(TM, TG, runs, kl, ku, tM, tG, gp1, 1.0)
-        sparse_matvec2_add(crows, ccols, cvals[0], cvals[3], tM, tG, gp1, 1.0)
-        r_af = 1.0 / maf
+        parts_matvec2_add(TM, TG, runs, kl, ku, tM, tG, gp1, r_af)
+        sparse_matvec2_add(crows, ccols, cvals[0], cvals[3], tM, tG, gp1, r_af)
         for i in range(n):
-            gp1[i] *= r_af
             gpd1[i] = mb * (gp1[i] - gp[i]) - mg1 * gpd[i]
         for k in range(nm):
             for c in range(idx.shape[1]):
