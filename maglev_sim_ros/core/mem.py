@@ -69,6 +69,15 @@ Joints (finite ``k_c``, including 0; ``k_c = None`` is a continuous beam, no enr
     ``kl = ku = 4``). A joint is represented while its nearest node is a free node; when it
     leaves at the rear its ``r`` is dropped (within ``h/2`` of the clamped end) and the
     joint entering at the front starts with ``r = 0``.
+
+Momentum form (the coupled stepper's default, ``docs/mem.md`` section 6)
+    :meth:`MovingFrameGuideway.use_momentum_form` switches the matrices to those of
+    ``M q' = p + V G q``, ``p' + (C + V G) q' + K q = f``: ``C`` and ``K`` without
+    ``M'``, ``-V G'`` and ``-A G`` (the momentum carries them), ``G`` from
+    :meth:`~MovingFrameGuideway.gyro_matrix`. :meth:`~MovingFrameGuideway.
+    remap_momentum_state` maps the coordinates and their rate exactly and the momentum,
+    its rate and the force covariantly (``T^-T``); :meth:`~MovingFrameGuideway.
+    rows_at_position` gives the rows of a state at another position in the same layout.
 """
 
 from __future__ import annotations

@@ -11,7 +11,15 @@ State and equations
     self-weight equilibrium, where the stator is at the nominal level.
 Time integration
     Newmark's constant average acceleration (beta = 1/4, gamma = 1/2, the paper's choice) on
-    the coupled system (Eq. 9), in displacement form. With ``simulation.rho_inf`` set, the
+    the coupled system (Eq. 9), in displacement form. The moving-frame guideway instead
+    steps by default (``simulation.mem_scheme: momentum_alpha``) in its canonical variables,
+    the coordinates and the momentum ``p = M u' - V G u``, with the generalised-alpha method
+    for first-order systems (:class:`~maglev_sim_ros.core.newmark.MomentumAlphaCoefficients`,
+    ``simulation.mem_rho_inf``, matrices at ``t_{n+af}``, the magnet forces at ``t_{n+1}``
+    through the rows there): stable without damping where Newmark is not (``docs/mem.md``
+    section 6); its effective matrix ``k^2 M + k C + K`` and history replace the Newmark
+    ones below, everything else (the eight columns, the 8 x 8 system, the vehicle's
+    Newmark step, the operator cache) is the same. With ``simulation.rho_inf`` set, the
     generalised-alpha method (:class:`~maglev_sim_ros.core.newmark.GeneralizedAlphaCoefficients`,
     matrices and magnet forces at the end of the step, which makes it first order in dt)
     damps the highest frequencies numerically; the moving frame with joints needs it when
