@@ -151,7 +151,7 @@ def test_hinged_span_free_vibration_keeps_physical_energy(element_length):
     """Hinged span vibrating freely (undamped) while it travels through the moving mesh at
     150 m/s for 2 s, with the moving frame's momentum scheme (rho_inf = 0.9, dt = 0.5 ms):
     physical energy (material-velocity kinetic + strain + bearings) within 1 % (the issue's
-    targets: 4 % at 0.5 m, 1 % at 0.25 m; measured 0.09 % and 0.21 %)."""
+    targets: 4 % at 0.5 m, 1 % at 0.25 m; measured 0.08 % and 0.24 %)."""
     t, E = free_vibration_energy(element_length, duration=2.0, dt=5.0e-4, record_every=10)
     assert t[-1] == pytest.approx(2.0)
     assert np.abs(E - 1.0).max() < 0.01, np.abs(E - 1).max()
@@ -163,7 +163,7 @@ def test_newmark_form_gains_energy_without_damping():
     u, u', u'') with average acceleration gains energy, exponentially (0.5 m elements,
     dt = 1 ms; measured x1.08 at 0.2 s, x6.3 at 0.3 s); the momentum form with
     rho_inf = 0.9 keeps it within 3 % over the same run (measured 1.8 %: a step-to-step
-    ripple of the mesh-scale motion at V dt = 0.3 h; 0.09 % over 2 s at dt = 0.5 ms)."""
+    ripple of the mesh-scale motion at V dt = 0.3 h; 0.08 % over 2 s at dt = 0.5 ms)."""
     t, E = free_vibration_energy(0.5, duration=0.3, dt=1.0e-3, scheme='newmark')
     assert E.max() > 3.0
     t, E = free_vibration_energy(0.5, duration=0.3, dt=1.0e-3)
