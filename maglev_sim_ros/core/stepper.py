@@ -407,6 +407,8 @@ class CoupledStepper:
         mv = lambda B, x: _gbmv(n, n, kl, ku, 1.0, B, x)  # noqa: E731
         # rows p, p', f of one array (one argument of the compiled step), and a spare
         self._m, self._m1 = np.zeros((3, n)), np.zeros((3, n))
+        self._m_rows, self._m1_rows = tuple(self._m), tuple(self._m1)
+        self._tf = self.ma.alpha_f * self.dt  # t_{n+af} - t_n, s
         self._m[0] = mv(M, self.ud) - self.V * mv(G, self.u)
         self._m[1] = f - mv(C, self.ud) - self.V * mv(G, self.ud) - mv(K, self.u)
         self._m[2] = f
@@ -459,9 +461,10 @@ class CoupledStepper:
         u, ud, udd = self.u, self.ud, self.udd
         if self.momentum:
             # matrices at t_{n+af}, the state at t_n mapped into their layout
-            tf = self.ma.alpha_f * dt
+            tf = self._tf
             gw.set_motion(self.s + tf * (self.V + 0.5 * A * tf), self.V + A * tf, A)
-            gw.remap_momentum_state(u, ud, *self._m, self.s, self.V)
+            p, pd, f = self._m_rows
+            gw.remap_momentum_state(u, ud, p, pd, f, self.s, self.V)
             self._end = (s1, V1)
         else:
             gw.set_motion(s1, V1, A)
@@ -778,6 +781,7 @@ class CoupledStepper:
     def _commit_momentum(self) -> None:
         """Swap the momentum scheme's new state in (after a successful step)."""
         self._m, self._m1 = self._m1, self._m
+        self._m_rows, self._m1_rows = self._m1_rows, self._m_rows
 
     def _effective_guideway(self, M, C, K):
         """The guideway's effective matrix: :meth:`_effective`, or the momentum scheme's
