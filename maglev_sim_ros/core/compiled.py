@@ -18,6 +18,10 @@ step after the guideway operator is known, in one compiled call:
    with the magnet forces, the Newmark update of both states into the spare buffers and
    the per-magnet outputs.
 
+With the moving frame's momentum scheme (``coef[MOM]``; ``newmark.MomentumAlphaCoefficients``,
+``docs/mem.md`` section 6) step 1 is one band pass over the gathered ``k M + C + V G`` and
+``K - k V G`` and step 4 adds one over ``M`` and ``G`` for the new momentum.
+
 It is a transcription of the NumPy path in ``stepper.py``, which stays the reference:
 ``test_compiled.py`` runs both on the same scenarios and requires the same outputs to
 round-off (the 8 x 8 solve and the sums are ordered differently, so not bit for bit).
@@ -49,9 +53,10 @@ except ImportError:  # pragma: no cover
 #: status codes of :func:`advance`
 OK, SINGULAR_NEWTON, NONFINITE_FORCES, GAP_CLOSED, NONFINITE_STATE = 0, 1, 2, 3, 4
 
-# layout of the ``coef`` vector: Newmark a0..a7, the generalised-alpha weights
-A0, A1, A2, A3, A4, A5, A6, A7, CM, CF, AM, AF = range(12)
-N_COEF = 12
+# layout of the ``coef`` vector: Newmark a0..a7, the generalised-alpha weights, then the
+# guideway's momentum-form scheme (MOM = 1 to use it; newmark.MomentumAlphaCoefficients)
+A0, A1, A2, A3, A4, A5, A6, A7, CM, CF, AM, AF, MOM, MB, MG1, ME1, MK, MAM, MAF = range(19)
+N_COEF = 19
 # layout of the ``mag`` vector (magnet law)
 (H0, F_E0, C_I, C_H, I0, K_H, K_V, K_A, I_MIN, I_MAX, K0, H_FLOOR, NONLINEAR, H_CONTACT,
  AFFINE, TOL) = range(16)
@@ -142,6 +147,37 @@ def remap_state(u, v, a, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_old, V_old, 
         u[k] += r0 * c
         v[k] += r1 * c + r0 * ct
         a[k] += r2 * c + 2.0 * r1 * ct + r0 * ctt
+
+
+@_jit
+def remap_momentum(q, qd, p, pd, f, tmp, dst, src, tgt, r_src, c0, c1, cdd, xi_state,
+                   V_state):
+    """:meth:`MovingFrameGuideway.remap_momentum_state` after its plan is known, in place,
+    the same operations in the same order: the DOF moves, then ``q`` and ``qd`` gain the
+    enrichment (``c = c0 + xi_state c1``, ``c' = -V_state cdd``) and the covectors ``p``,
+    ``pd``, ``f`` lose it (``T^-T``)."""
+    _permute(q, tmp, dst, src)
+    _permute(qd, tmp, dst, src)
+    _permute(p, tmp, dst, src)
+    _permute(pd, tmp, dst, src)
+    _permute(f, tmp, dst, src)
+    for e in range(tgt.shape[0]):
+        c = c0[e] + xi_state * c1[e]
+        ct = -V_state * cdd[e]
+        k, i = tgt[e], r_src[e]
+        r0, r1 = q[i], qd[i]
+        q[k] += r0 * c
+        qd[k] += r1 * c + r0 * ct
+    for e in range(tgt.shape[0]):
+        c = c0[e] + xi_state * c1[e]
+        ct = -V_state * cdd[e]
+        k, i = tgt[e], r_src[e]
+        pd[i] -= c * pd[k] + ct * p[k]
+    for e in range(tgt.shape[0]):
+        c = c0[e] + xi_state * c1[e]
+        k, i = tgt[e], r_src[e]
+        p[i] -= c * p[k]
+        f[i] -= c * f[k]
 
 
 @_jit
@@ -352,24 +388,33 @@ def _magnet_law(mag, h, yd, ydd, currents, use_currents, i_out, clipped, Fh, dF_
 @_jit
 def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, work, ints,
             gap, defl, gap_rate, vel, acc, cur, force, mid,
-            TM, TC, TK, runs, crows, ccols, cvals, kl, ku, lu, piv, Fg, idx, vals, riv,
+            TM, TC, TK, TG, runs, crows, ccols, cvals, kl, ku, lu, piv, Fg, idx, vals, riv,
             rvv, riu, rvu, mid_idx, mid_vals,
-            u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1,
-            z, dz, V1, currents, use_currents, F):
+            u, ud, udd, u1, ud1, udd1, q, qd, qdd, q1, qd1, qdd1, gm, gm1,
+            z, dz, V1, Vf, currents, use_currents, F):
     """One step after the guideway operator is known; see the module docstring.
 
     The arguments come in four groups, so that the caller can keep the first two as
     tuples: what is fixed for a stepper (coefficients, vehicle matrices, scratch, the
     output arrays), what is fixed for a guideway configuration, the states, the step's
     inputs. Inputs: ``coef`` (``N_COEF``), ``mag`` (``N_MAG``), the operator (``M``, ``C``,
-    ``K`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``runs`` and corrections
-    ``crows``, ``ccols``, ``cvals``; ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
+    ``K``, ``G`` as the band parts' templates ``TM``, ``TC``, ``TK``, ``TG``, ``runs`` and
+    corrections ``crows``, ``ccols``, ``cvals`` (4 rows; ``G`` read only by the momentum
+    scheme, for which ``TC``, ``TK`` and their corrections hold ``k M + C + Vf G`` and
+    ``K - k Vf G`` instead); ``lu``, ``piv`` (:func:`band_lu_solve`); ``Fg``; rows
     ``idx``, ``vals``; rate rows ``riv``, ``rvv``, ``riu``, ``rvu``; mid-span row
     ``mid_idx``, ``mid_vals``, may be empty), the states at the
     step's start (``u``, ``ud``, ``udd`` in the step's coordinates; ``q``, ``qd``,
     ``qdd``), the vehicle's matrices, the irregularity ``z`` (m) and its slope ``dz`` under
     the magnets at the step's end, the speed ``V1`` (m/s) there, the given currents (A) if
-    ``use_currents``, and the forces ``F`` (N) of the last step as Newton's start.
+    ``use_currents``, and the forces ``F`` (N) of the last step as Newton's start. With
+    ``coef[MOM]`` the guideway steps by the momentum scheme (``stepper.py``,
+    ``newmark.MomentumAlphaCoefficients``): its state is ``u, ud, p, pd, f`` (coordinates,
+    their rate, and the rows of ``gm``: momentum, its rate, force vector; ``udd`` and
+    ``udd1`` unused), the matrices are those at ``t_{n+af}`` where the speed is ``Vf``,
+    and the rows of ``gm1``
+    receive the new momentum, its rate and ``f = N F``; otherwise ``gm``, ``gm1`` are not
+    read.
 
     Writes the new states into ``u1, ud1, udd1, q1, qd1, qdd1``, the new forces into
     ``F`` and, on success only, the per-magnet outputs and the mid-span displacement
@@ -387,20 +432,39 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     nm = F.shape[0]
     nv = q.shape[0]
     # 1. guideway history and free response x0 = S^-1 r, r = M t_M + C t_C (- af K u)
-    tM, tC = t[:n], t[n:2 * n]
-    bm0, bm1, bm2 = cm * a0, cm * a2, cm * a3 - am
-    bc0, bc1, bc2 = cf * a1, cf * a4 - af, cf * a5
-    for i in range(n):
-        tM[i] = bm0 * u[i] + bm1 * ud[i] + bm2 * udd[i]
-        tC[i] = bc0 * u[i] + bc1 * ud[i] + bc2 * udd[i]
-        x0[i] = 0.0
-    parts_matvec2_add(TM, TC, runs, kl, ku, tM, tC, x0, 1.0)
-    sparse_matvec2_add(crows, ccols, cvals[0], cvals[1], tM, tC, x0, 1.0)
-    if af != 0.0:  # - af K u, as K u + 0 u
+    tM, tC, tG, tK = t[:n], t[n:2 * n], t[2 * n:3 * n], t[3 * n:4 * n]
+    momentum = coef[MOM] != 0.0
+    mb, mg1, me1, mk, mam, maf = (coef[MB], coef[MG1], coef[ME1], coef[MK], coef[MAM],
+                                  coef[MAF])
+    gp, gpd, gf = gm[0], gm[1], gm[2]
+    gp1, gpd1, gf1 = gm1[0], gm1[1], gm1[2]
+    if momentum:
+        # r = c - M tM - C tC - Vf G tG - K tK (newmark.MomentumAlphaCoefficients) with the
+        # products gathered: here TC, TK hold A1 = k M + C + Vf G and A2 = K - k Vf G
+        # (stepper._kernel_args), so r = c - A1 (aq / af) - A2 ((1 - af) / af u)
+        r_af = 1.0 / maf
+        c_u = (1.0 - maf) * r_af
+        c_p, c_pd = mk * r_af, me1 * r_af
         for i in range(n):
-            tC[i] = 0.0
-        parts_matvec2_add(TK, TK, runs, kl, ku, u, tC, x0, -af)
-        sparse_matvec2_add(crows, ccols, cvals[2], cvals[2], u, tC, x0, -af)
+            tC[i] = (me1 * ud[i] - mam * mb * u[i]) * r_af
+            tK[i] = c_u * u[i]
+            x0[i] = c_u * gf[i] - c_pd * gpd[i] + c_p * gp[i]
+        parts_matvec2_add(TC, TK, runs, kl, ku, tC, tK, x0, -1.0)
+        sparse_matvec2_add(crows, ccols, cvals[1], cvals[2], tC, tK, x0, -1.0)
+    else:
+        bm0, bm1, bm2 = cm * a0, cm * a2, cm * a3 - am
+        bc0, bc1, bc2 = cf * a1, cf * a4 - af, cf * a5
+        for i in range(n):
+            tM[i] = bm0 * u[i] + bm1 * ud[i] + bm2 * udd[i]
+            tC[i] = bc0 * u[i] + bc1 * ud[i] + bc2 * udd[i]
+            x0[i] = 0.0
+        parts_matvec2_add(TM, TC, runs, kl, ku, tM, tC, x0, 1.0)
+        sparse_matvec2_add(crows, ccols, cvals[0], cvals[1], tM, tC, x0, 1.0)
+        if af != 0.0:  # - af K u, as K u + 0 u
+            for i in range(n):
+                tC[i] = 0.0
+            parts_matvec2_add(TK, TK, runs, kl, ku, u, tC, x0, -af)
+            sparse_matvec2_add(crows, ccols, cvals[2], cvals[2], u, tC, x0, -af)
     band_lu_solve(lu, kl, ku, piv, x0)
     # scratch: the 8 x 8 Jacobian, then 8-vectors
     J = work[:nm * nm].reshape((nm, nm))
@@ -527,10 +591,29 @@ def advance(coef, mag, max_iter, t, x0, Mv, Cv, Kv, gv, Sv_inv, SvB, Fv, mdofs, 
     band_lu_solve(lu, kl, ku, piv, u1, first)
     for i in range(n):
         u1[i] += x0[i]
-    for i in range(n):
-        udd1[i] = a0 * (u1[i] - u[i]) - a2 * ud[i] - a3 * udd[i]
-        ud1[i] = ud[i] + a6 * udd[i] + a7 * udd1[i]
-        total += u1[i] + ud1[i]
+    if momentum:
+        # ud1, then gp1 = (M qd_m - Vf G q_f - (1 - af) gp) / af, gpd1, gf1 = N F
+        r_af = 1.0 / maf
+        c_p = -(1.0 - maf) * r_af
+        for i in range(n):
+            ud1[i] = mb * (u1[i] - u[i]) - mg1 * ud[i]
+            tM[i] = (1.0 - mam) * ud[i] + mam * ud1[i]
+            tG[i] = -Vf * ((1.0 - maf) * u[i] + maf * u1[i])
+            gp1[i] = c_p * gp[i]
+            gf1[i] = 0.0
+            total += u1[i] + ud1[i]
+        parts_matvec2_add(TM, TG, runs, kl, ku, tM, tG, gp1, r_af)
+        sparse_matvec2_add(crows, ccols, cvals[0], cvals[3], tM, tG, gp1, r_af)
+        for i in range(n):
+            gpd1[i] = mb * (gp1[i] - gp[i]) - mg1 * gpd[i]
+        for k in range(nm):
+            for c in range(idx.shape[1]):
+                gf1[idx[k, c]] += F[k] * vals[k, c]
+    else:
+        for i in range(n):
+            udd1[i] = a0 * (u1[i] - u[i]) - a2 * ud[i] - a3 * udd[i]
+            ud1[i] = ud[i] + a6 * udd[i] + a7 * udd1[i]
+            total += u1[i] + ud1[i]
     if not math.isfinite(total):
         ints[0] = NONFINITE_STATE
         return

@@ -11,7 +11,15 @@ State and equations
     self-weight equilibrium, where the stator is at the nominal level.
 Time integration
     Newmark's constant average acceleration (beta = 1/4, gamma = 1/2, the paper's choice) on
-    the coupled system (Eq. 9), in displacement form. With ``simulation.rho_inf`` set, the
+    the coupled system (Eq. 9), in displacement form. The moving-frame guideway instead
+    steps by default (``simulation.mem_scheme: momentum_alpha``) in its canonical variables,
+    the coordinates and the momentum ``p = M u' - V G u``, with the generalised-alpha method
+    for first-order systems (:class:`~maglev_sim_ros.core.newmark.MomentumAlphaCoefficients`,
+    ``simulation.mem_rho_inf``, matrices at ``t_{n+af}``, the magnet forces at ``t_{n+1}``
+    through the rows there): stable without damping where Newmark is not (``docs/mem.md``
+    section 6); its effective matrix ``k^2 M + k C + K`` and history replace the Newmark
+    ones below, everything else (the eight columns, the 8 x 8 system, the vehicle's
+    Newmark step, the operator cache) is the same. With ``simulation.rho_inf`` set, the
     generalised-alpha method (:class:`~maglev_sim_ros.core.newmark.GeneralizedAlphaCoefficients`,
     matrices and magnet forces at the end of the step, which makes it first order in dt)
     damps the highest frequencies numerically; the moving frame with joints needs it when
@@ -66,7 +74,8 @@ from . import compiled
 from .guideway_base import GuidewayModel
 from .irregularity import make_irregularity
 from .magnet import MagnetModel
-from .newmark import GeneralizedAlphaCoefficients, NewmarkCoefficients
+from .newmark import (GeneralizedAlphaCoefficients, MomentumAlphaCoefficients,
+                      NewmarkCoefficients)
 from .params import Scenario
 from .vehicle import VehicleModel
 
@@ -102,6 +111,8 @@ class GuidewayOperator(NamedTuple):
     mid_rows: tuple | None
     #: the operator's arguments of :func:`compiled.advance` (kernel 'numba'), in its order
     kernel_args: tuple = ()
+    #: ``G`` (band storage) of the moving frame's momentum scheme, else None
+    G: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
@@ -233,6 +244,14 @@ class CoupledStepper:
         self.guideway = guideway
         if hasattr(guideway, 'compiled_remap'):  # the moving frame's remap, compiled too
             guideway.compiled_remap = self.kernel == 'numba'
+        # the moving frame's momentum-form scheme (docs/mem.md section 6): its own
+        # coefficients for the guideway, the vehicle keeps Newmark (or generalised-alpha)
+        self.momentum = (sim.mem_scheme == 'momentum_alpha'
+                         and hasattr(guideway, 'use_momentum_form'))
+        self.ma = MomentumAlphaCoefficients(sim.dt, sim.mem_rho_inf) if self.momentum else None
+        if hasattr(guideway, 'use_momentum_form'):
+            guideway.use_momentum_form(self.momentum,
+                                       self.ma.alpha_f if self.momentum else 0.5)
         self.offsets = np.asarray(self.vehicle.magnet_offsets, dtype=float)
         self.mdofs = np.asarray(self.vehicle.magnet_dofs)
         self.h0 = scenario.magnet.h0
@@ -264,6 +283,7 @@ class CoupledStepper:
         self._const_factors = None  # the compiled kernel's factors of constant matrices
         self._no_pivots = np.zeros(0, dtype=np.int32)
         self._op_cache: dict = {}
+        self._momentum_templates = None  # (the parts' M template, V, combined): _kernel_args
         self._gw_tmp, self._gw_hist = np.zeros(n), np.zeros(n)
         self.n_operator_reuses = 0
         self.out = StepOutputs()
@@ -291,6 +311,8 @@ class CoupledStepper:
         self.failed: SimulationError | None = None
         self._static_equilibrium()
         self._spare = (np.zeros_like(self.u), np.zeros_like(self.u), np.zeros_like(self.u))
+        if self.momentum:
+            self._momentum_start()
         self._rows = self._rate_rows = self._mid_rows = None
         self._fill_outputs(self._F, self._current, 0)
         return self.out
@@ -371,6 +393,27 @@ class CoupledStepper:
         # the equilibrium currents, for reset's outputs (a step's are in self.out.current)
         self._current = self.magnets.force_and_derivatives(h, zeros, zeros, None)[4]
 
+    def _momentum_start(self) -> None:
+        """The momentum scheme's state at the start: ``p = M u' - V G u`` (zero for the
+        material at rest, :meth:`GuidewayModel.rest_rates`), the force vector ``f = N F``
+        and the momentum's rate from the balance, ``p' = f - (C + V G) u' - K u``."""
+        gw = self.guideway
+        kl, ku, n = gw.kl, gw.ku, gw.n_dof
+        M, C, K = gw.banded_matrices()
+        G = gw.gyro_matrix()
+        idx, vals = gw.shape_rows(self.offsets)
+        f = np.zeros(n)
+        np.add.at(f, idx, self._F[:, None] * vals)
+        mv = lambda B, x: _gbmv(n, n, kl, ku, 1.0, B, x)  # noqa: E731
+        # rows p, p', f of one array (one argument of the compiled step), and a spare
+        self._m, self._m1 = np.zeros((3, n)), np.zeros((3, n))
+        self._m_rows, self._m1_rows = tuple(self._m), tuple(self._m1)
+        self._tf = self.ma.alpha_f * self.dt  # t_{n+af} - t_n, s
+        self._m[0] = mv(M, self.ud) - self.V * mv(G, self.u)
+        self._m[1] = f - mv(C, self.ud) - self.V * mv(G, self.ud) - mv(K, self.u)
+        self._m[2] = f
+        self.udd = np.zeros(n)  # not part of the momentum scheme's state
+
     # ------------------------------------------------------------------ inputs
     def _check_speed(self, speed) -> float:
         try:
@@ -415,9 +458,17 @@ class CoupledStepper:
         s_comp = (s1 - self.s) - ds
 
         gw = self.guideway
-        gw.set_motion(s1, V1, A)
         u, ud, udd = self.u, self.ud, self.udd
-        gw.remap_state(u, ud, udd)  # in place: the previous state in this step's coordinates
+        if self.momentum:
+            # matrices at t_{n+af}, the state at t_n mapped into their layout
+            tf = self._tf
+            gw.set_motion(self.s + tf * (self.V + 0.5 * A * tf), self.V + A * tf, A)
+            p, pd, f = self._m_rows
+            gw.remap_momentum_state(u, ud, p, pd, f, self.s, self.V)
+            self._end = (s1, V1)
+        else:
+            gw.set_motion(s1, V1, A)
+            gw.remap_state(u, ud, udd)  # in place: the previous state in this step's coordinates
         op = self._guideway_operator(A == 0.0)
         X1 = None if self._smooth else s1 + self.offsets  # the magnets' land positions
         z = self._zeros8 if self._smooth else self.irregularity.z(X1)
@@ -433,7 +484,10 @@ class CoupledStepper:
         self._rows = (idx, vals)
         self._rate_rows, self._mid_rows = op.rate_rows, op.mid_rows
         kl, ku = gw.kl, gw.ku
-        x0 = self._guideway_history(M, C, K, u, ud, udd)
+        if self.momentum:
+            x0 = self._momentum_history(M, C, op.G, K, gw.V)
+        else:
+            x0 = self._guideway_history(M, C, K, u, ud, udd)
         x0, info = lapack.dgbtrs(lu, kl, ku, x0, piv, overwrite_b=True)
         w0 = np.einsum('kp,kp->k', vals, x0[idx])
 
@@ -502,13 +556,16 @@ class CoupledStepper:
         u1, ud1, udd1 = self._spare
         np.dot(Xn, F, out=u1)
         u1 += x0
-        np.subtract(u1, u, out=udd1)
-        udd1 *= nm.a0
-        _axpy(ud, udd1, a=-nm.a2)
-        _axpy(udd, udd1, a=-nm.a3)
-        ud1[:] = ud
-        _axpy(udd, ud1, a=nm.a6)
-        _axpy(udd1, ud1, a=nm.a7)
+        if self.momentum:
+            self._momentum_update(M, op.G, gw.V, u1, ud1, F, idx, vals)
+        else:
+            np.subtract(u1, u, out=udd1)
+            udd1 *= nm.a0
+            _axpy(ud, udd1, a=-nm.a2)
+            _axpy(udd, udd1, a=-nm.a3)
+            ud1[:] = ud
+            _axpy(udd, ud1, a=nm.a6)
+            _axpy(udd1, ud1, a=nm.a7)
         if not math.isfinite(q1.sum() + u1.sum() + ud1.sum()):
             self.failed = NonFiniteStateError(t1, 'vehicle or guideway state')
             raise self.failed
@@ -518,6 +575,8 @@ class CoupledStepper:
         self.q, self.qd, self.qdd = q1, qd1, qdd1
         self._spare = (self.u, self.ud, self.udd)
         self.u, self.ud, self.udd = u1, ud1, udd1
+        if self.momentum:
+            self._commit_momentum()
         self._F = F
         self.n_steps += 1
         self.n_currents_clipped += n_clipped + int(np.count_nonzero(clipped))
@@ -531,7 +590,10 @@ class CoupledStepper:
         nm, mp = self.nm, self.scenario.magnet
         coef = np.zeros(compiled.N_COEF)
         coef[:8] = (nm.a0, nm.a1, nm.a2, nm.a3, nm.a4, nm.a5, nm.a6, nm.a7)
-        coef[8:] = (self._cm, self._cf, self.alpha_m, self.alpha_f)
+        coef[8:12] = (self._cm, self._cf, self.alpha_m, self.alpha_f)
+        if self.momentum:
+            ma = self.ma
+            coef[12:] = (1.0, ma.b, ma.g1, ma.e1, ma.k, ma.alpha_m, ma.alpha_f)
         mg = self.magnets
         mag = np.zeros(compiled.N_MAG)
         mag[:] = (mp.h0, mg.F_e0, mg.C_i, mg.C_h, mp.i0, mp.k_h, mp.k_v, mp.k_a, mp.i_min,
@@ -539,7 +601,9 @@ class CoupledStepper:
                   self._affine_force, self._newton_abs_tol)
         n, nv = self.guideway.n_dof, self.vehicle.n_dof
         self._c_coef, self._c_mag = coef, mag
-        self._c_t, self._c_x0 = np.zeros(2 * n), np.zeros(n)
+        self._c_t, self._c_x0 = np.zeros(4 * n), np.zeros(n)
+        # the momentum scheme's state, or arrays the kernel does not read (Newmark)
+        self._c_unused = (np.zeros((3, n)), np.zeros((3, n)))
         self._c_work = np.zeros(compiled.work_size(N_MAGNETS))
         self._c_ints = np.zeros(5, dtype=np.int64)
         self._c_F = np.zeros(N_MAGNETS)
@@ -576,8 +640,26 @@ class CoupledStepper:
         mid = self._c_no_mid if op.mid_rows is None else (
             np.ascontiguousarray(op.mid_rows[0], dtype=np.int64),
             np.ascontiguousarray(op.mid_rows[1], dtype=float))
+        templates, values = parts.templates, parts.values
+        if len(templates) == 3:  # no G (read only by the momentum scheme): stand-ins
+            templates = (*templates, templates[2])
+            values = np.vstack([values, np.zeros((1, values.shape[1]))])
+        elif self.momentum:
+            # the kernel's history reads A1 = k M + C + V G and A2 = K - k V G (one band
+            # pass instead of two); the templates at one speed are shared by every phase,
+            # so they are combined once per speed
+            k, V = self.ma.k, gw.V
+            memo = self._momentum_templates
+            if memo is None or memo[0] is not templates[0] or memo[1] != V:
+                tM, tC, tK, tG = templates
+                combined = (tM, np.array(k * tM + tC + V * tG, order='C'),
+                            np.array(tK - k * V * tG, order='C'), tG)
+                memo = self._momentum_templates = (tM, V, combined)
+            templates = memo[2]
+            values = np.array([values[0], k * values[0] + values[1] + V * values[3],
+                               values[2] - k * V * values[3], values[3]], order='C')
         return op._replace(kernel_args=(
-            *parts.templates, parts.runs, parts.rows, parts.cols, parts.values, gw.kl, gw.ku,
+            *templates, parts.runs, parts.rows, parts.cols, values, gw.kl, gw.ku,
             *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid))
 
     #: how closely the unpivoted factors' ``S^-1 N`` must match LAPACK's (relative)
@@ -593,7 +675,7 @@ class CoupledStepper:
         if self._const_lu is not None and self._const_factors is not None:
             return self._const_factors
         gw = self.guideway
-        S = np.array(self._effective(M, C, K), order='F')
+        S = np.array(self._effective_guideway(M, C, K), order='F')
         growth = compiled.band_lu_factor(S, gw.kl, gw.ku)
         ok = 0.0 <= growth <= compiled.MAX_MULTIPLIER
         if ok:
@@ -618,10 +700,12 @@ class CoupledStepper:
         F[:] = self._F
         ints = self._c_ints
         use_currents = currents is not None
+        mom = (self._m, self._m1) if self.momentum else self._c_unused
         compiled.advance(
             *self._c_fixed, *op.kernel_args,
             self.u, self.ud, self.udd, u1, ud1, udd1, self.q, self.qd, self.qdd, q1, qd1, qdd1,
-            z, z if self._smooth else self.irregularity.dz_dX(X1), V1,
+            *mom, z, z if self._smooth else self.irregularity.dz_dX(X1), V1,
+            self.guideway.V if self.momentum else V1,
             currents if use_currents else self._c_no_currents, use_currents, F)
         status = int(ints[0])
         if status != compiled.OK:
@@ -642,6 +726,8 @@ class CoupledStepper:
         self.q, self.qd, self.qdd = q1, qd1, qdd1
         self._spare = (self.u, self.ud, self.udd)
         self.u, self.ud, self.udd = u1, ud1, udd1
+        if self.momentum:
+            self._commit_momentum()
         self._c_F, self._F = self._F, F
         n_clip = n_given + int(ints[2])
         self.n_steps += 1
@@ -652,6 +738,57 @@ class CoupledStepper:
         self._fill_scalar_outputs(n_clip, int(ints[1]), float(
             self.guideway.midspan_displacement(self.u) if op.mid_rows is None
             else self._c_mid[0]))
+
+    def _momentum_history(self, M, C, G, K, V):
+        """The momentum scheme's history right-hand side (:meth:`MomentumAlphaCoefficients.
+        history`) with BLAS band products, into the preallocated buffer."""
+        ma = self.ma
+        kl, ku = self.guideway.kl, self.guideway.ku
+        tM, tC, tG, tK, c = ma.history_vectors(self.u, self.ud, *self._m)
+        r = self._gw_hist
+        n = len(r)
+        r[:] = c
+        _gbmv(n, n, kl, ku, -1.0, M, tM, beta=1.0, y=r, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -1.0, C, tC, beta=1.0, y=r, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -V, G, tG, beta=1.0, y=r, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -1.0, K, tK, beta=1.0, y=r, overwrite_y=1)
+        return r
+
+    def _momentum_update(self, M, G, V, u1, ud1, F, idx, vals) -> None:
+        """``ud1``, and the momentum, its rate and the force vector at ``t_{n+1}`` into the
+        spare buffers (:meth:`MomentumAlphaCoefficients.update`; ``f = N F``)."""
+        ma = self.ma
+        gw = self.guideway
+        kl, ku, n = gw.kl, gw.ku, gw.n_dof
+        am, af = ma.alpha_m, ma.alpha_f
+        u, ud, (p, pd, _) = self.u, self.ud, self._m
+        p1, pd1, f1 = self._m1
+        np.subtract(u1, u, out=ud1)
+        ud1 *= ma.b
+        _axpy(ud, ud1, a=-ma.g1)
+        qdm = (1.0 - am) * ud + am * ud1
+        qf = (1.0 - af) * u + af * u1
+        np.multiply(p, -(1.0 - af), out=p1)
+        _gbmv(n, n, kl, ku, 1.0, M, qdm, beta=1.0, y=p1, overwrite_y=1)
+        _gbmv(n, n, kl, ku, -V, G, qf, beta=1.0, y=p1, overwrite_y=1)
+        p1 *= 1.0 / af
+        np.subtract(p1, p, out=pd1)
+        pd1 *= ma.b
+        _axpy(pd, pd1, a=-ma.g1)
+        f1[:] = 0.0
+        np.add.at(f1, idx, F[:, None] * vals)
+
+    def _commit_momentum(self) -> None:
+        """Swap the momentum scheme's new state in (after a successful step)."""
+        self._m, self._m1 = self._m1, self._m
+        self._m_rows, self._m1_rows = self._m1_rows, self._m_rows
+
+    def _effective_guideway(self, M, C, K):
+        """The guideway's effective matrix: :meth:`_effective`, or the momentum scheme's
+        ``k^2 M + k C + K``."""
+        if self.momentum:
+            return self.ma.effective_stiffness(M, C, K)
+        return self._effective(M, C, K)
 
     def _effective(self, M, C, K):
         """Effective matrix of the step, dense or band storage alike."""
@@ -709,13 +846,20 @@ class CoupledStepper:
                 self.n_operator_reuses += 1
                 return entry
         M, C, K = gw.banded_matrices()
-        idx, vals = gw.rows(self.offsets)
+        if self.momentum:  # the rows at the step's end, in the layout of t_{n+af}
+            s1, V1 = self._end
+            idx, vals = gw.rows_at_position(self.offsets, s1)
+            rate_rows = gw.rate_rows_at_position(self.offsets, s1, V1)
+            mid_rows = gw.midspan_rows_at_position(s1)
+        else:
+            idx, vals = gw.rows(self.offsets)
+            rate_rows, mid_rows = gw.rate_rows(self.offsets), gw.midspan_rows()
         kl, ku = gw.kl, gw.ku
         if self._const_lu is not None:
             lu, piv = self._const_lu
         else:
             S = self._ab
-            S[kl:] = self._effective(M, C, K)
+            S[kl:] = self._effective_guideway(M, C, K)
             lu, piv, info = lapack.dgbtrf(S, kl, ku)
             if info != 0:
                 self.failed = NonFiniteStateError(self.t + self.dt,
@@ -728,8 +872,8 @@ class CoupledStepper:
         N[idx, self._cols] = vals  # indices within a row are distinct
         Xn, info = lapack.dgbtrs(lu, kl, ku, N, piv)
         Fg = np.einsum('kp,kpj->kj', vals, Xn[idx, :])
-        entry = GuidewayOperator(M, C, K, lu, piv, Xn, Fg, idx, vals,
-                                 gw.rate_rows(self.offsets), gw.midspan_rows())
+        entry = GuidewayOperator(M, C, K, lu, piv, Xn, Fg, idx, vals, rate_rows, mid_rows,
+                                 G=gw.gyro_matrix() if self.momentum else None)
         parts = factors = None
         if self.kernel == 'numba':
             # one memory layout for every call, so the kernel is compiled once: factors in
@@ -754,10 +898,13 @@ class CoupledStepper:
                 mid_rows=None if mid is None else (mid[0].copy(), mid[1].copy()))
             if self.kernel == 'numba':  # the kernel reads the band parts and its factors
                 kept = self._kernel_args(kept._replace(M=None, C=None, K=None, lu=None,
-                                                       piv=None, Xn=None), parts, factors)
+                                                       piv=None, Xn=None, G=None), parts,
+                                         factors)
             else:  # BLAS dgbmv takes Fortran order as is (it copies a C-ordered band)
-                kept = kept._replace(M=np.array(M, order='F'), C=np.array(C, order='F'),
-                                     K=np.array(K, order='F') if self.alpha_f else None)
+                kept = kept._replace(
+                    M=np.array(M, order='F'), C=np.array(C, order='F'),
+                    K=np.array(K, order='F') if self.alpha_f or self.momentum else None,
+                    G=np.array(entry.G, order='F') if self.momentum else None)
             self._op_cache[key] = kept
         return entry
 
