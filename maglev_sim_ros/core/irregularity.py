@@ -13,6 +13,12 @@ Profiles (:func:`make_irregularity`, from :class:`~maglev_sim_ros.core.params.Ir
     ``z = 0``.
 ``'sine'``
     Paper Eq. 12, ``z = A_z sin(2 pi X / lambda_z)``; exact, defined for every ``X``.
+``run_in`` (any kind but 'none')
+    ``irregularity.run_in`` > 0 (m) makes the profile grow from zero, by a C1 cosine ramp,
+    over that length beyond the front magnet's start position (:class:`RunInIrregularity`),
+    so that the vehicle starts on a smooth guideway, as on a test line's approach. Default
+    0: the paper's Eq. 12 everywhere, the vehicle starting in its static equilibrium on the
+    irregular guideway (:mod:`.equilibrium`).
 ``'random'``
     A seeded sample of the German high-speed railway vertical-profile spectrum (below),
     band-limited to wavelengths ``lambda_min .. lambda_max`` and multiplied by ``scale``.
@@ -333,14 +339,59 @@ class RandomIrregularity(Irregularity):
         return self.scale ** 2 * 0.5 * float(np.sum(self.amplitudes ** 2))
 
 
-def make_irregularity(params: IrregularityParams) -> Irregularity:
-    """The profile described by ``params`` (``kind`` 'none', 'sine' or 'random')."""
+class RunInIrregularity(Irregularity):
+    """A profile that grows from zero over a run-in length, as on a test line's approach.
+
+    ``z(X) = r(X) z_0(X)`` with the C1 ramp ``r = (1 - cos(pi xi)) / 2``,
+    ``xi = (X - X_start) / run_in`` clipped to ``[0, 1]``: zero up to ``X_start`` (m), the
+    full profile ``z_0`` beyond ``X_start + run_in`` (m). ``dz_dX`` is the exact derivative.
+    """
+
+    def __init__(self, profile: Irregularity, X_start: float, run_in: float):
+        if not (math.isfinite(run_in) and run_in > 0.0):
+            raise ParameterError(f'run_in: must be finite and > 0, got {run_in!r}')
+        self.profile = profile
+        self.kind = profile.kind
+        self.X_start = float(X_start)
+        self.run_in = float(run_in)
+
+    def _ramp(self, X):
+        xi = np.clip((X - self.X_start) / self.run_in, 0.0, 1.0)
+        r = 0.5 * (1.0 - np.cos(math.pi * xi))
+        inside = (xi > 0.0) & (xi < 1.0)
+        dr = np.where(inside, 0.5 * math.pi / self.run_in * np.sin(math.pi * xi), 0.0)
+        return r, dr
+
+    def z(self, X):
+        X = _as_float_array(X)
+        r, _ = self._ramp(X)
+        return _ret(r * self.profile.z(X))
+
+    def dz_dX(self, X):
+        X = _as_float_array(X)
+        r, dr = self._ramp(X)
+        return _ret(r * self.profile.dz_dX(X) + dr * self.profile.z(X))
+
+
+def make_irregularity(params: IrregularityParams, X_start: float | None = None) -> Irregularity:
+    """The profile described by ``params`` (``kind`` 'none', 'sine' or 'random').
+
+    With ``params.run_in > 0`` (m) the profile grows from zero beyond ``X_start`` (m, the
+    front magnet's land position at the start; required then) over ``run_in`` metres
+    (:class:`RunInIrregularity`).
+    """
     if params.kind == 'none':
         return NoIrregularity()
     if params.kind == 'sine':
-        return SineIrregularity(params.A_z, params.lambda_z)
-    if params.kind == 'random':
-        return RandomIrregularity(spectrum=params.spectrum, lambda_min=params.lambda_min,
-                                  lambda_max=params.lambda_max, scale=params.scale,
-                                  seed=params.seed)
-    raise ParameterError(f'IrregularityParams.kind: unknown {params.kind!r}')
+        profile = SineIrregularity(params.A_z, params.lambda_z)
+    elif params.kind == 'random':
+        profile = RandomIrregularity(spectrum=params.spectrum, lambda_min=params.lambda_min,
+                                     lambda_max=params.lambda_max, scale=params.scale,
+                                     seed=params.seed)
+    else:
+        raise ParameterError(f'IrregularityParams.kind: unknown {params.kind!r}')
+    if params.run_in > 0.0:
+        if X_start is None:
+            raise ParameterError('IrregularityParams.run_in: needs the start position X_start')
+        return RunInIrregularity(profile, X_start, params.run_in)
+    return profile

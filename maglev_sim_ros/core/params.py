@@ -242,6 +242,8 @@ class IrregularityParams(_Block):
     lambda_min: float = _num(1.0, '>0', 'shortest wavelength of the random profile, m')
     lambda_max: float = _num(100.0, '>0', 'longest wavelength of the random profile, m')
     scale: float = _num(1.0, '>=0', 'factor on the random-profile amplitude')
+    run_in: float = _num(0.0, '>=0', 'length over which the profile grows from zero beyond '
+                         'the front magnet\'s start position, m (0: none, Eq. 12 everywhere)')
 
     def _validate(self) -> None:
         if not self.lambda_min < self.lambda_max:

@@ -64,6 +64,7 @@ from scipy.linalg.lapack import dgesv as _gesv
 
 from . import compiled
 from .guideway_base import GuidewayModel
+from .equilibrium import static_equilibrium
 from .irregularity import make_irregularity
 from .magnet import MagnetModel
 from .newmark import GeneralizedAlphaCoefficients, NewmarkCoefficients
@@ -225,7 +226,9 @@ class CoupledStepper:
         self._cm, self._cf = 1.0 - self.alpha_m, 1.0 - self.alpha_f
         self.vehicle = VehicleModel(scenario.vehicle)
         self.magnets = MagnetModel(scenario.magnet, scenario.vehicle)
-        self.irregularity = make_irregularity(scenario.irregularity)
+        # a run-in (irregularity.run_in) starts at the front magnet's start position
+        self.irregularity = make_irregularity(
+            scenario.irregularity, float(s0) + max(self.vehicle.magnet_offsets))
         # a smooth guideway: z = dz/dX = 0 without evaluating the profile every step
         self._smooth = self.irregularity.kind == 'none'
         self._zeros8 = np.zeros(N_MAGNETS)  # read only by convention (Numba types a
@@ -319,12 +322,12 @@ class CoupledStepper:
     def _static_equilibrium(self) -> None:
         """Coupled static equilibrium under gravity with the built-in control law.
 
-        Unknowns: vehicle displacements q and magnet forces F; the guideway deflection
-        w = G F follows from its static flexibility G = N^T K_g^-1 N at the start position.
-        Newton on [K_v q + B F - g_v = 0, F - F(h) = 0] with h the gap at rest (zero rates).
-        The vehicle is then at rest and the guideway material at rest in its deflected shape
-        (in the moving frame that shape still streams through the mesh: rates from
-        :meth:`GuidewayModel.rest_rates`).
+        Solved by :func:`.equilibrium.static_equilibrium` (unclipped linear start, Newton,
+        a check that the root is physical; :class:`.equilibrium.StaticEquilibriumError`
+        otherwise) with the guideway's static flexibility ``G = N^T K_g^-1 N`` at the start
+        position. The vehicle is then at rest and the guideway material at rest in its
+        deflected shape (in the moving frame that shape still streams through the mesh:
+        rates from :meth:`GuidewayModel.rest_rates`).
         """
         gw = self.guideway
         gw.start(self.s, self.V)
@@ -338,24 +341,9 @@ class CoupledStepper:
         G = Nmat.T @ KinvN
         z = self.irregularity.z(self.s + self.offsets)
         nv = self.vehicle.n_dof
-        Kv = self.vehicle.K
-        B = np.zeros((nv, N_MAGNETS))
-        B[self.mdofs, np.arange(N_MAGNETS)] = 1.0
-        q = np.zeros(nv)
-        F = np.full(N_MAGNETS, self.magnets.F_e0)
-        zeros = np.zeros(N_MAGNETS)
-        for _ in range(self.newton_max_iter):
-            h = self.h0 + q[self.mdofs] - G @ F - z
-            Fh, dF_dh, _, _, i, _ = self.magnets.force_and_derivatives(h, zeros, zeros, None)
-            r1 = Kv @ q + B @ F - self._gv
-            r2 = F - Fh
-            J = np.block([[Kv, B], [-dF_dh[:, None] * B.T, np.eye(N_MAGNETS)
-                                    + dF_dh[:, None] * G]])
-            delta = np.linalg.solve(J, -np.concatenate([r1, r2]))
-            q += delta[:nv]
-            F += delta[nv:]
-            if np.max(np.abs(delta[nv:])) < self.newton_tol * self.magnets.F_e0:
-                break
+        eq = static_equilibrium(self.vehicle.K, self._gv, self.mdofs, self.magnets, G, z,
+                                self.newton_tol, self.newton_max_iter)
+        q, F = eq.q, eq.F
         self.q = q
         self.qd = np.zeros(nv)
         self.qdd = np.zeros(nv)
@@ -367,9 +355,8 @@ class CoupledStepper:
         self.ud = gw.rest_rates(self.u)
         self.udd = gw.rest_rates(self.ud)
         self._F = F.copy()
-        h = self.h0 + q[self.mdofs] - G @ F - z
         # the equilibrium currents, for reset's outputs (a step's are in self.out.current)
-        self._current = self.magnets.force_and_derivatives(h, zeros, zeros, None)[4]
+        self._current = eq.current
 
     # ------------------------------------------------------------------ inputs
     def _check_speed(self, speed) -> float:
