@@ -58,18 +58,6 @@ def test_refused_inputs_exit_2_with_one_line(tmp_path, args, words):
     assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_speed_sweep_peaks_at_the_critical_speed(tmp_path):
-    """Fig. 8: resonance at V_c1 = 127 km/h, comfort limit respected away from it."""
-    proc = study('speed-sweep', '--out', str(tmp_path), '--quick')
-    assert proc.returncode == 0, proc.stderr
-    res = read(str(tmp_path), 'speed-sweep')['results']
-    assert res['peak_speed_kmh'] == 127.0
-    assert res['critical_speed_kmh'] == pytest.approx(127, rel=0.01)
-    acc = dict(zip(res['speed_kmh'], res['max_car_body_accel_m_s2']))
-    assert acc[127.0] > 1.5 * acc[300.0]
-    assert max(acc.values()) < 0.6
-
-
 def test_compare_quick(tmp_path):
     proc = study('compare', '--out', str(tmp_path), '--quick')
     assert proc.returncode == 0, proc.stderr

@@ -1,14 +1,22 @@
 """``study``: run the paper's checks and parameter studies from the command line.
 
 Every subcommand that takes ``--out DIR`` writes ``DIR/<name>.json`` as
-``{"study": ..., "parameters": {...}, "results": {...}}`` and a PNG plot beside it.
+``{"study": ..., "parameters": {...}, "results": {...}}`` (``parameters`` holds the whole
+scenario, the study's grids, the runner, the package version and the wall time) and a PNG
+plot beside it.
 
     study sim [--scenario NAME] [--solver mem|fem] [--duration S] [--speed-kmh V]
-    study eigen --out DIR
-    study moving-force --out DIR [--quick]
-    study compare --out DIR [--quick]
-    study speed-sweep --out DIR [--quick]
+    study eigen | moving-force | compare --out DIR [--quick]
+    study verify | speed-sweep | suspension | coupling | wavelength | amplitude --out DIR
+    study paper --out DIR          (all of the above, then DIR/REPORT.md)
     study sweep --param NAME --values V [V ...] --out DIR [--speed-kmh V]
+
+Options every study takes: ``--quick`` (coarse grids, for tests), ``--jobs N`` (local
+processes; default all cores; 1: serial), ``--scheduler tcp://host:port`` (a Dask distributed
+cluster instead), ``--set NAME=VALUE`` (any scenario parameter by dotted name, repeatable; a
+study's own swept parameter overrides it), ``--scenario NAME`` (preset or YAML path). Results
+are bit-identical whatever the runner (:mod:`maglev_sim_ros.core.sweep`). A progress bar
+shows on a terminal.
 
 Installed as a console script (``lib/maglev_sim_ros/study``), so a ROS 2 user can also run
 ``ros2 run maglev_sim_ros study ...``.
@@ -18,19 +26,50 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
+import time
 
 import numpy as np
 
 from ..core import params as params_mod
+
+#: figures: small PNGs
+DPI = 90
+
+
+def package_version() -> str:
+    """The installed package's version (``unknown`` outside an installation)."""
+    try:
+        from importlib.metadata import version
+        return version('maglev_sim_ros')
+    except Exception:  # not installed (a bare source tree)
+        return 'unknown'
+
+
+def _clean(obj):
+    """JSON-safe copy: NaN and infinities become None, numpy scalars plain numbers."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
 
 
 def _write(out_dir: str, name: str, parameters: dict, results: dict) -> str:
     os.makedirs(out_dir, exist_ok=True)
     path = os.path.join(out_dir, f'{name}.json')
     with open(path, 'w', encoding='utf-8') as fh:
-        json.dump({'study': name, 'parameters': parameters, 'results': results}, fh, indent=2)
+        json.dump(_clean({'study': name, 'parameters': parameters, 'results': results}), fh,
+                  indent=1, allow_nan=False)
     return path
 
 
@@ -41,9 +80,39 @@ def _figure():
     return plt
 
 
-def _scenario(args) -> params_mod.Scenario:
-    sc = params_mod.load_scenario(args.scenario)
+def _save(fig, out_dir: str, name: str) -> None:
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, f'{name}.png'), dpi=DPI)
+    _figure().close(fig)
+
+
+def parse_set(items) -> dict:
+    """``['a.b=1e7', ...]`` -> ``{'a.b': 1e7}``; values as numbers where they read as one,
+    ``none``/``null`` as None, ``true``/``false`` as booleans, else strings."""
     changes = {}
+    for item in items or ():
+        name, eq, text = item.partition('=')
+        name, text = name.strip(), text.strip()
+        if not eq or not name:
+            raise params_mod.ParameterError(f'--set {item!r}: expected NAME=VALUE, e.g. '
+                                            f'guideway.k_c=1e9')
+        low = text.lower()
+        if low in ('none', 'null', '~'):
+            value = None
+        elif low in ('true', 'false'):
+            value = low == 'true'
+        else:
+            try:
+                value = int(text) if text.lstrip('+-').isdigit() else float(text)
+            except ValueError:
+                value = text
+        changes[name] = value
+    return changes
+
+
+def _scenario(args, default: str = 'transrapid_shanghai') -> params_mod.Scenario:
+    sc = params_mod.load_scenario(getattr(args, 'scenario', None) or default)
+    changes = parse_set(getattr(args, 'set', None))
     if getattr(args, 'solver', None):
         changes['simulation.solver'] = args.solver
     if getattr(args, 'duration', None) is not None:
@@ -51,6 +120,21 @@ def _scenario(args) -> params_mod.Scenario:
     if getattr(args, 'speed_kmh', None) is not None:
         changes['simulation.speed'] = args.speed_kmh / 3.6
     return sc.with_values(**changes) if changes else sc
+
+
+def _runner(args):
+    from ..core.sweep import Runner
+    return Runner(jobs=getattr(args, 'jobs', None), scheduler=getattr(args, 'scheduler', None))
+
+
+def _parameters(args, sc, study_params: dict, wall: float, runner=None) -> dict:
+    out = {'scenario': sc.to_dict(), 'set': parse_set(getattr(args, 'set', None)),
+           'quick': bool(getattr(args, 'quick', False)), 'package_version': package_version(),
+           'wall_time_s': wall}
+    if runner is not None:
+        out['runner'] = runner.describe()
+    out.update(study_params)
+    return out
 
 
 # ---------------------------------------------------------------------------- sim
@@ -62,7 +146,7 @@ def cmd_sim(args) -> int:
     summary.update({'scenario': sc.name, 'solver': sc.simulation.solver,
                     'speed_kmh': sc.simulation.speed * 3.6, 'dt_s': sc.simulation.dt})
     if args.out:
-        _write(args.out, 'sim', sc.to_dict(), summary)
+        _write(args.out, 'sim', _parameters(args, sc, {}, summary['wall_s']), summary)
         plt = _figure()
         fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
         ax[0].plot(result.t, result.car_body_acceleration)
@@ -72,8 +156,7 @@ def cmd_sim(args) -> int:
         ax[2].plot(result.t, result.midspan_displacement * 1e3)
         ax[2].set_ylabel('mid-span disp. (mm, down +)')
         ax[2].set_xlabel('t (s)')
-        fig.tight_layout()
-        fig.savefig(os.path.join(args.out, 'sim.png'), dpi=100)
+        _save(fig, args.out, 'sim')
     print('maglev_sim_ros: %s, %s solver, %.0f km/h, %.3g s simulated in %.2f s wall '
           '(real-time factor %.2f)' % (sc.name, sc.simulation.solver, summary['speed_kmh'],
                                        summary['simulated_s'], summary['wall_s'],
@@ -89,10 +172,10 @@ def cmd_sim(args) -> int:
 # ---------------------------------------------------------------------------- eigen
 def cmd_eigen(args) -> int:
     from ..core.studies import vehicle_eigen
-    sc = params_mod.load_scenario(args.scenario)
+    t0 = time.perf_counter()
+    sc = _scenario(args)
     res = vehicle_eigen(sc)
-    _write(args.out, 'eigen', {'vehicle': sc.vehicle.to_dict(), 'magnet': sc.magnet.to_dict(),
-                               'L': sc.guideway.L}, res)
+    _write(args.out, 'eigen', _parameters(args, sc, {}, time.perf_counter() - t0), res)
     plt = _figure()
     fig, ax = plt.subplots(figsize=(7, 4))
     om = np.array(res['vehicle_omega_rad_s'])
@@ -101,8 +184,7 @@ def cmd_eigen(args) -> int:
     ax.set_xlabel('mode')
     ax.set_ylabel('omega (rad/s)')
     ax.set_title('vehicle modes (Eq. 10); first: %.3f rad/s, %s' % (om[0], res['first_mode']))
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, 'eigen.png'), dpi=100)
+    _save(fig, args.out, 'eigen')
     print(json.dumps({'omega_t1_rad_s': om[0], 'first_mode': res['first_mode'],
                       'critical_speed_kmh': res['critical_speed_kmh']}))
     return 0
@@ -111,9 +193,11 @@ def cmd_eigen(args) -> int:
 # ---------------------------------------------------------------------------- moving force
 def cmd_moving_force(args) -> int:
     from ..core.studies import moving_force_study
-    sc = params_mod.load_scenario(args.scenario)
+    t0 = time.perf_counter()
+    sc = _scenario(args)
     res, parameters = moving_force_study(sc, quick=args.quick)
-    _write(args.out, 'moving-force', parameters, res)
+    _write(args.out, 'moving-force',
+           _parameters(args, sc, parameters, time.perf_counter() - t0), res)
     plt = _figure()
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(res['alpha'], res['daf_exact'], 'k-', label='closed form (modal series)')
@@ -123,8 +207,7 @@ def cmd_moving_force(args) -> int:
     ax.set_xlabel('alpha = V / (2 f1 L)')
     ax.set_ylabel('dynamic amplification of mid-span deflection')
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, 'moving-force.png'), dpi=100)
+    _save(fig, args.out, 'moving-force')
     print(json.dumps(res))
     return 0
 
@@ -132,16 +215,19 @@ def cmd_moving_force(args) -> int:
 # ---------------------------------------------------------------------------- compare
 def cmd_compare(args) -> int:
     from ..core.studies import compare_solvers
-    sc = params_mod.load_scenario(args.scenario)
+    t0 = time.perf_counter()
+    sc = _scenario(args)
     if args.quick:
         speeds, k_cs, duration = (300.0,), (0.0, 1.0e7), 0.6
     else:
         speeds, k_cs, duration = (100.0, 300.0, 500.0), (0.0, 1.0e7, 1.0e11), 1.5
-    cases = compare_solvers(sc, speeds, k_cs, duration=duration)
-    parameters = {'scenario': sc.name, 'duration_s': duration, 'dt_s': sc.simulation.dt,
+    runner = _runner(args)
+    cases = compare_solvers(sc, speeds, k_cs, duration=duration, runner=runner)
+    parameters = {'duration_s': duration, 'dt_s': sc.simulation.dt,
                   'metric': 'max |mem - fem| over the run / max |fem| (car-body acceleration, '
                             'mid-span displacement of the span under the car-body centre)'}
-    _write(args.out, 'compare', parameters, {'cases': cases})
+    _write(args.out, 'compare', _parameters(args, sc, parameters, time.perf_counter() - t0,
+                                            runner), {'cases': cases})
     plt = _figure()
     fig, ax = plt.subplots(figsize=(7, 4))
     labels = ['%g km/h\nk_c %g' % (c['speed_kmh'], c['k_c']) for c in cases]
@@ -153,48 +239,173 @@ def cmd_compare(args) -> int:
     ax.set_xticks(x, labels, fontsize=7)
     ax.set_ylabel('MEM vs land-fixed FEM, % of peak')
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, 'compare.png'), dpi=100)
+    _save(fig, args.out, 'compare')
     print(json.dumps({'cases': cases}))
     return 0
 
 
-# ---------------------------------------------------------------------------- speed sweep
-def cmd_speed_sweep(args) -> int:
-    from ..core.studies import speed_sweep, vehicle_eigen
-    sc = params_mod.load_scenario(args.scenario)
-    if args.quick:
-        speeds, dt = [100, 127, 150, 200, 300, 400, 500], 0.002
-    else:
-        speeds, dt = [100, 110, 120, 127, 135, 150, 175, 200, 250, 300, 350, 400, 450, 500,
-                      550, 600], None
-    res = speed_sweep(sc, speeds, dt=dt)
-    res['critical_speed_kmh'] = vehicle_eigen(sc)['critical_speed_kmh']
-    parameters = {'scenario': sc.name, 'dt_s': dt or sc.simulation.dt,
-                  'k_c_N_m_rad': sc.guideway.k_c, 'irregularity': sc.irregularity.kind}
-    _write(args.out, 'speed-sweep', parameters, res)
-    plt = _figure()
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(res['speed_kmh'], res['max_car_body_accel_m_s2'], 'o-')
+# ---------------------------------------------------------------------------- the paper's figures
+def _plot_verify(res, ax):
+    t = np.array(res['time_s'])
+    ax.plot(t, np.array(res['midspan_disp_fem_m']) * 1e3, 'k-', label='land-fixed FEM')
+    mem = np.array(res['midspan_disp_mem_m']) * 1e3
+    ax.plot(t[:len(mem)], mem, 'C1--', label='moving frame (MEM)')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('mid-span displacement (mm, down +)')
+    ax.set_title('Fig. 7: Tongji test line, 25 km/h, dt = 0.036 s')
+    ax.legend()
+
+
+def _plot_speed(res, ax):
+    ax.plot(res['speed_kmh'], res['max_car_body_accel_m_s2'], 'o-', ms=3)
     ax.axvline(res['critical_speed_kmh'], color='grey', ls='--', label='V_c1 (Eq. 11)')
+    if res.get('minimum_speed_kmh'):
+        ax.axvline(res['minimum_speed_kmh'], color='C2', ls=':', label='minimum above V_c1')
     ax.set_xlabel('speed (km/h)')
     ax.set_ylabel('max car-body acceleration (m/s²)')
+    ax.set_title('Fig. 8')
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, 'speed-sweep.png'), dpi=100)
-    print(json.dumps(res))
+
+
+def _plot_suspension(res, axes):
+    for ax, name in zip(axes, ('k_p', 'k_s')):
+        ax.semilogx(res[f'{name}_N_m'], res[f'max_accel_vs_{name}_m_s2'], 'o-', ms=3)
+        ax.set_xlabel(f'{name} (N/m)')
+        ax.set_ylabel('max car-body acceleration (m/s²)')
+        ax.set_title(f'Fig. 9: {name}')
+
+
+def _plot_coupling(res, axes):
+    axes[0].semilogx(res['k_c_N_m_rad'], res['max_car_body_accel_m_s2'], 'o-', ms=3)
+    axes[0].set_ylabel('max car-body acceleration (m/s²)')
+    axes[1].semilogx(res['k_c_N_m_rad'], np.array(res['max_midspan_disp_m'], dtype=float) * 1e3,
+                     'o-', ms=3)
+    axes[1].set_ylabel('max mid-span displacement (mm)')
+    for ax in axes:
+        ax.set_xlabel('k_c (N m/rad)')
+        ax.set_title('Fig. 10')
+
+
+def _plot_wavelength(res, axes):
+    for ax, v in zip(axes, res['speeds_kmh']):
+        r = res[f'{v:g}']
+        ax.plot(r['wavelength_m'], r['max_car_body_accel_m_s2'], 'o-', ms=3, label='A_z 0.1 mm')
+        ax.axhline(r['smooth_max_car_body_accel_m_s2'], color='k', ls=':', label='smooth')
+        ax.axvline(r['predicted_wavelength_m'], color='grey', ls='--',
+                   label='2 pi V / omega_t1')
+        ax.set_xlabel('lambda_z (m)')
+        ax.set_ylabel('max car-body acc. (m/s²)')
+        ax.set_title(f'Fig. 11: {v:g} km/h')
+        ax.legend(fontsize=7)
+
+
+def _plot_amplitude(res, ax):
+    for lam in res['wavelengths_m']:
+        r = res[f'{lam:g}']
+        ax.plot(np.array(r['amplitude_m']) * 1e3, r['max_car_body_accel_m_s2'], 'o-', ms=3,
+                label=f'lambda_z {lam:g} m')
+    ax.axhline(0.6, color='r', ls='--', label='comfort limit 0.6 m/s²')
+    ax.set_xlabel('A_z (mm)')
+    ax.set_ylabel('max car-body acceleration (m/s²)')
+    ax.set_title('Fig. 12: 300 km/h')
+    ax.legend(fontsize=7)
+
+
+def _plot_window(res, ax):
+    keys = ['%g+%g' % tuple(w) for w in res['windows']]
+    speeds = list(res[keys[0]]['ratio_to_smooth'])
+    x = np.arange(len(speeds))
+    width = 0.8 / len(keys)
+    for j, key in enumerate(keys):
+        ax.bar(x + j * width, [res[key]['ratio_to_smooth'][v] for v in speeds], width,
+               label=f'{key} spans')
+    ax.axhline(2.0, color='k', ls=':', label='paper: about 2')
+    ax.set_xticks(x + 0.4 - width / 2, [f'{v} km/h' for v in speeds])
+    ax.set_ylabel('peak at 2 pi V / omega_t1 over smooth')
+    ax.set_title('Fig. 11 ratio against the window (settle + measured spans)')
+    ax.legend(fontsize=7)
+
+
+def _study(name, fn_name, default_scenario, plot, layout=(1, 1), size=(7, 4)):
+    """A subcommand running ``core.studies.<fn_name>`` on the runner, writing JSON and PNG."""
+    def command(args) -> int:
+        from ..core import studies
+        t0 = time.perf_counter()
+        sc = _scenario(args, default_scenario)
+        runner = _runner(args)
+        res, study_params = getattr(studies, fn_name)(sc, runner, quick=args.quick)
+        wall = time.perf_counter() - t0
+        _write(args.out, name, _parameters(args, sc, study_params, wall, runner), res)
+        plt = _figure()
+        fig, axes = plt.subplots(*layout, figsize=size)
+        plot(res, axes)
+        _save(fig, args.out, name)
+        print(f'study {name}: {wall:.1f} s wall; {os.path.join(args.out, name)}.json')
+        return 0
+    return command
+
+
+STUDIES = {
+    'verify': ('verify_study', 'tongji_test_line', _plot_verify, (1, 1), (7, 4),
+               'Tongji test line, moving frame against land-fixed (Fig. 7)'),
+    'speed-sweep': ('speed_sweep_study', 'transrapid_shanghai', _plot_speed, (1, 1), (7, 4),
+                    'peak car-body acceleration against speed, 100-600 km/h (Fig. 8)'),
+    'suspension': ('suspension_study', 'transrapid_shanghai', _plot_suspension, (1, 2),
+                   (10, 4), 'against k_p and k_s, 1e2-1e8 N/m (Fig. 9)'),
+    'coupling': ('coupling_study', 'transrapid_shanghai', _plot_coupling, (1, 2), (10, 4),
+                 'against the coupling stiffness k_c, 1e4-1e14 N m/rad (Fig. 10)'),
+    'wavelength': ('wavelength_study', 'transrapid_shanghai', _plot_wavelength, (1, 3),
+                   (13, 4), 'against the sine wavelength at 200/300/400 km/h (Fig. 11)'),
+    'amplitude': ('amplitude_study', 'transrapid_shanghai', _plot_amplitude, (1, 1), (7, 4),
+                  'against the sine amplitude at 1/5/25/50 m (Fig. 12)'),
+    'window': ('window_investigation', 'transrapid_shanghai', _plot_window, (1, 1), (7, 4),
+               'the Fig. 11 ratio and the Fig. 12 limit case against the time window'),
+}
+
+
+# ---------------------------------------------------------------------------- paper
+def cmd_paper(args) -> int:
+    """Every study, then ``REPORT.md`` (:mod:`maglev_sim_ros.tools.report`)."""
+    from . import report
+    t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    walls = {}
+    steps = [('eigen', cmd_eigen), ('moving-force', cmd_moving_force),
+             ('compare', cmd_compare)]
+    steps += [(name, _study(name, *spec[:5])) for name, spec in STUDIES.items()]
+    for name, fn in steps:
+        t1 = time.perf_counter()
+        sub = argparse.Namespace(**vars(args))
+        if name == 'verify':
+            sub.scenario = None  # Tongji's own preset; --set still applies
+        fn(sub)
+        walls[name] = time.perf_counter() - t1
+    total = time.perf_counter() - t0
+    load = (load0, os.getloadavg()[0])
+    runner = _runner(args).describe()
+    sc = _scenario(args)
+    _write(args.out, 'paper', _parameters(args, sc, {'runner': runner}, total),
+           {'walls_s': walls, 'total_s': total, 'load_average': load,
+            'cpu_count': os.cpu_count()})
+    path = report.write_report(args.out, walls, total, quick=args.quick, runner=runner,
+                               load=load)
+    print(f'study paper: {total:.1f} s wall (load average {load[0]:.2f} -> {load[1]:.2f}); '
+          f'{path}')
     return 0
 
 
 # ---------------------------------------------------------------------------- any parameter
 def cmd_sweep(args) -> int:
     from ..core.studies import parameter_sweep
+    t0 = time.perf_counter()
     sc = _scenario(args)
     values = [None if v.lower() in ('none', 'null', 'inf') else float(v) for v in args.values]
-    res = parameter_sweep(sc, args.param, values)
-    parameters = {'scenario': sc.name, 'speed_kmh': sc.simulation.speed * 3.6,
-                  'dt_s': sc.simulation.dt, 'parameter': args.param}
-    _write(args.out, 'sweep', parameters, res)
+    runner = _runner(args)
+    res = parameter_sweep(sc, args.param, values, runner=runner)
+    parameters = {'speed_kmh': sc.simulation.speed * 3.6, 'dt_s': sc.simulation.dt,
+                  'parameter': args.param}
+    _write(args.out, 'sweep', _parameters(args, sc, parameters, time.perf_counter() - t0,
+                                          runner), res)
     plt = _figure()
     fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     xs = [v for v in values if v is not None]
@@ -207,10 +418,33 @@ def cmd_sweep(args) -> int:
     ax[1].set_xlabel(args.param)
     if xs and min(xs) > 0 and max(xs) / min(xs) > 100:
         ax[1].set_xscale('log')
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, 'sweep.png'), dpi=100)
-    print(json.dumps(res))
+    _save(fig, args.out, 'sweep')
+    print(json.dumps(_clean(res)))
     return 0
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 1, got {text!r}')
+    return n
+
+
+def _common(p, scenario: str = 'transrapid_shanghai', out_required: bool = True) -> None:
+    p.add_argument('--scenario', default=None,
+                   help=f'preset name in config/ or a YAML path (default {scenario})')
+    p.add_argument('--out', required=out_required, help='output directory')
+    p.add_argument('--quick', action='store_true', help='coarse grids and short runs (tests)')
+    p.add_argument('--jobs', type=_jobs, default=None,
+                   help='local worker processes (default: all cores; 1: serial)')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786, instead of '
+                        'local processes')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='set a scenario parameter, e.g. guideway.k_c=1e9 (repeatable)')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -218,46 +452,42 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest='command', required=True)
 
     s = sub.add_parser('sim', help='run a scenario with the built-in controller, print a summary')
-    s.add_argument('--scenario', default='transrapid_shanghai',
-                   help='preset name in config/ or a YAML path')
+    _common(s, out_required=False)
     s.add_argument('--solver', choices=('mem', 'fem'), help='guideway solver')
     s.add_argument('--duration', type=float, help='simulated time, s')
     s.add_argument('--speed-kmh', type=float, help='speed, km/h')
     s.add_argument('--settle', type=float, default=0.5,
                    help='time before peaks are taken, s (default 0.5)')
-    s.add_argument('--out', help='directory for sim.json and sim.png')
     s.set_defaults(func=cmd_sim)
 
     e = sub.add_parser('eigen', help='vehicle natural frequencies (Eq. 10), critical speed')
-    e.add_argument('--scenario', default='transrapid_shanghai')
-    e.add_argument('--out', required=True)
+    _common(e)
     e.set_defaults(func=cmd_eigen)
 
     m = sub.add_parser('moving-force', help='constant force crossing a simply supported span')
-    m.add_argument('--scenario', default='transrapid_shanghai')
-    m.add_argument('--out', required=True)
-    m.add_argument('--quick', action='store_true', help='fewer alphas, coarser steps')
+    _common(m)
     m.set_defaults(func=cmd_moving_force)
     c = sub.add_parser('compare', help='moving-frame solver against the land-fixed one')
-    c.add_argument('--scenario', default='transrapid_shanghai')
-    c.add_argument('--out', required=True)
-    c.add_argument('--quick', action='store_true', help='one speed, two k_c, a short run')
+    _common(c)
     c.set_defaults(func=cmd_compare)
 
-    w = sub.add_parser('speed-sweep', help='peak car-body acceleration against speed (Fig. 8)')
-    w.add_argument('--scenario', default='transrapid_shanghai')
-    w.add_argument('--out', required=True)
-    w.add_argument('--quick', action='store_true', help='7 speeds, dt = 2 ms')
-    w.set_defaults(func=cmd_speed_sweep)
+    for name, (fn_name, scenario, plot, layout, size, help_text) in STUDIES.items():
+        w = sub.add_parser(name, help=help_text)
+        _common(w, scenario)
+        w.set_defaults(func=_study(name, fn_name, scenario, plot, layout, size))
+
+    pp = sub.add_parser('paper', help='every study above, then DIR/REPORT.md against the '
+                                      'paper\'s findings')
+    _common(pp)
+    pp.set_defaults(func=cmd_paper)
 
     a = sub.add_parser('sweep', help='peak responses against any scenario parameter')
-    a.add_argument('--scenario', default='transrapid_shanghai')
+    _common(a)
     a.add_argument('--param', required=True, help='dotted name, e.g. guideway.k_c')
     a.add_argument('--values', required=True, nargs='+',
                    help='values in SI units (none: the parameter\'s None, e.g. continuous)')
     a.add_argument('--speed-kmh', type=float, help='speed, km/h')
     a.add_argument('--solver', choices=('mem', 'fem'), help='guideway solver')
-    a.add_argument('--out', required=True)
     a.set_defaults(func=cmd_sweep)
     return p
 

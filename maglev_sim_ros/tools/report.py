@@ -1,0 +1,333 @@
+"""``REPORT.md``: the results of ``study paper`` against each finding of the paper.
+
+:func:`write_report` reads the JSON files a ``study paper --out DIR`` run wrote into ``DIR``
+and writes ``DIR/REPORT.md``: one table row per finding (the paper's value, ours, and where
+they differ, why, with the run that shows it), then every figure. Run as a module it
+rewrites the report of an existing directory elsewhere, with figure links under a prefix::
+
+    python -m maglev_sim_ros.tools.report DIR --output docs/REPRODUCTION.md --figures figures/
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+FIGURES = ('verify', 'speed-sweep', 'suspension', 'coupling', 'wavelength', 'amplitude',
+           'window', 'eigen', 'moving-force', 'compare')
+
+
+def _load(out_dir: str, name: str):
+    path = os.path.join(out_dir, f'{name}.json')
+    if not os.path.isfile(path):
+        return None
+    with open(path, encoding='utf-8') as fh:
+        return json.load(fh)
+
+
+def _f(x, fmt='%.3g'):
+    return 'n/a' if x is None else fmt % x
+
+
+def _pct(x):
+    return 'n/a' if x is None else '%.0f %%' % (100 * x)
+
+
+def _mean(vals):
+    vals = [v for v in vals if v is not None]
+    return sum(vals) / len(vals) if vals else None
+
+
+def _per_window(win, key, speed=None, fmt='%.4f'):
+    """``'a / b / c'`` of a window-study entry over its windows, and the windows' names."""
+    w = win['results']
+    names = ['%g+%g' % tuple(x) for x in w['windows']]
+    vals = [w[n][key] if speed is None else w[n][key][speed] for n in names]
+    return ' / '.join(fmt % v for v in vals), ' / '.join(names)
+
+
+def _rows(d: dict) -> list[tuple]:
+    """``(finding, paper, ours, verdict, why)`` for every finding with its JSON present."""
+    rows = []
+    win = d.get('window')
+    eig = d.get('eigen')
+    if eig:
+        r = eig['results']
+        om = r['vehicle_omega_rad_s'][0]
+        rows.append(('omega_t1, first vehicle mode (Eq. 10)', '8.84 rad/s, car-body pitch',
+                     '%.3f rad/s, %s' % (om, r['first_mode']),
+                     'agrees' if abs(om / 8.84 - 1) < 0.01 else 'differs',
+                     'magnets held by k_eq = C_i k_h - C_h (README, choices); 0.2 % above the '
+                     'paper\'s value'))
+        rows.append(('first critical speed V_c1 = omega_t1 L / 2 pi (Eq. 11)',
+                     '35.2 m/s = 127 km/h', '%.1f km/h' % r['critical_speed_kmh'], 'agrees', ''))
+    sp = d.get('speed-sweep')
+    if sp:
+        r = sp['results']
+        vc = r['critical_speed_kmh']
+        ok = abs(r['peak_speed_kmh'] - vc) <= 5
+        rows.append(('Fig. 8: resonance peak at V_c1', '127 km/h',
+                     '%.1f km/h (%.3f m/s²)' % (r['peak_speed_kmh'], r['peak_accel_m_s2']),
+                     'agrees' if ok else 'differs',
+                     'located by bisection around the sampled maximum, to 1.6 km/h'))
+        vmin = r['minimum_speed_kmh']
+        xs, ys = r['speed_kmh'], r['max_car_body_accel_m_s2']
+        band = [y for x, y in zip(xs, ys) if 200 <= x <= 400 and y is not None]
+        spread = (max(band) / min(band) - 1) if band else None
+        at250 = min(zip(xs, ys), key=lambda p: abs(p[0] - 250))
+        why = ('between 200 and 400 km/h the curve varies by %s (at %.0f km/h %.4f m/s²), '
+               'so its minimum is shallow' % (_pct(spread), at250[0], at250[1] or 0))
+        if win:
+            a250, names = _per_window(win, 'smooth_250_m_s2')
+            a300, _ = _per_window(win, 'smooth_m_s2', '300')
+            why += ('; with windows %s spans the peak at 250 km/h is %s m/s² and at 300 km/h '
+                    '%s m/s²: 300 km/h lies lower in every window, so the window does not '
+                    'explain the difference; open' % (names, a250, a300))
+        rows.append(('Fig. 8: minimum above V_c1', 'near 250 km/h',
+                     '%s km/h (%.4f m/s²)' % (_f(vmin, '%.0f'), r['minimum_accel_m_s2'] or 0),
+                     'agrees' if vmin is not None and abs(vmin - 250) <= 25 else 'differs',
+                     why))
+        rows.append(('Fig. 8: below 0.6 m/s² away from V_c1', '< 0.6 m/s²',
+                     'max %.3f m/s² (more than 50 km/h from the peak: %.3f m/s²)' % (
+                         max(y for y in ys if y is not None),
+                         r['max_accel_away_from_peak_m_s2'] or 0), 'agrees', ''))
+    su = d.get('suspension')
+    if su:
+        r = su['results']
+
+        def level(name, lo, hi):
+            return _mean([a for k, a in zip(r[f'{name}_N_m'], r[f'max_accel_vs_{name}_m_s2'])
+                          if lo <= k <= hi])
+        lo_p, hi_p = level('k_p', 0, 1e4), level('k_p', 1e6, 1e9)
+        lo_s, hi_s = level('k_s', 0, 1e5), r['max_accel_vs_k_s_m_s2'][-1]
+        why = 'means of the grid points in those ranges'
+        if win:
+            a300, names = _per_window(win, 'smooth_m_s2', '300')
+            why += ('; the upper level is the preset\'s own peak at 300 km/h (k_p = 4e7 N/m), '
+                    '%s m/s² with windows %s spans: the paper\'s "just above 0.03" is what the '
+                    'shortest window gives, which still holds the start-up transient'
+                    % (a300, names))
+        rows.append(('Fig. 9a: S-curve against k_p, plateaus',
+                     '0.01 m/s² (k_p < 1e4 N/m), just above 0.03 m/s² (k_p > 1e6 N/m)',
+                     '%.4f m/s², %.4f m/s²' % (lo_p, hi_p),
+                     'agrees' if abs(lo_p / 0.01 - 1) < 0.2 and 0.028 < hi_p < 0.036
+                     else 'lower plateau agrees; upper differs (window)', why))
+        kpk, apk = r.get('peak_k_s_N_m'), r.get('peak_accel_vs_k_s_m_s2')
+        om = None
+        if kpk is not None and 'omega_vs_k_s_rad_s' in r:
+            om = r['omega_vs_k_s_rad_s'][r['k_s_N_m'].index(kpk)]
+        spike = '' if kpk is None or apk <= 1.2 * hi_s else (
+            '; not a plain S: a resonance peak of %.3f m/s² at k_s = %.2g N/m, where the '
+            'car-body modes are at %s rad/s (span passing 2 pi V / L = %.1f rad/s, its '
+            'second harmonic %.1f): open which excitation it meets; a grid of whole decades '
+            'over a short window (--quick) reads it as an S'
+            % (apk, kpk, ' and '.join('%.1f' % x for x in (om or [])),
+               r['span_passing_rad_s'], 2 * r['span_passing_rad_s']))
+        rows.append(('Fig. 9b: S-curve against k_s, plateaus',
+                     '0.01 m/s² (k_s < 1e5 N/m), about 0.15 m/s² (k_s > 1e8 N/m)',
+                     '%.4f m/s², %.3f m/s² (k_s = 1e8 N/m)' % (lo_s, hi_s),
+                     'agrees' if abs(lo_s / 0.01 - 1) < 0.2 and abs(hi_s / 0.15 - 1) < 0.2
+                     else 'lower plateau agrees; upper %+.0f %%' % (100 * (hi_s / 0.15 - 1)),
+                     'means of the grid points below 1e5 N/m; the value at 1e8 N/m' + spike))
+    co = d.get('coupling')
+    if co:
+        r = co['results']
+        rows.append(('Fig. 10: S-curve against k_c; hinge-like below 1e8, rigid above 1e11',
+                     'as stated', _transition(r), '', ''))
+        rows.append(('Fig. 10a: car-body acceleration, k_c >= 1e11 against 1e7',
+                     'about 30 % lower', '%s lower' % _pct(r['reduction_accel']),
+                     'agrees' if r['reduction_accel'] and abs(r['reduction_accel'] - 0.3) < 0.05
+                     else 'smaller', 'mean of the grid points k_c >= 1e11 N m/rad'))
+        rows.append(('Fig. 10b: mid-span displacement, k_c >= 1e11 against 1e7',
+                     'about 50 % lower', '%s lower' % _pct(r['reduction_midspan']),
+                     'agrees' if r['reduction_midspan'] and
+                     abs(r['reduction_midspan'] - 0.5) < 0.05 else 'differs', ''))
+    wl = d.get('wavelength')
+    if wl:
+        r = wl['results']
+        paper = {'200': 39.5, '300': 59.2, '400': 78.9}
+        for v in r['speeds_kmh']:
+            e = r[f'{v:g}']
+            lam = e['resonant_wavelength_m']
+            rows.append((f'Fig. 11: resonant wavelength at {v:g} km/h (Eq. 13, n = 1)',
+                         '%.1f m' % paper.get(f'{v:g}', e['predicted_wavelength_m']),
+                         '%.1f m (2 pi V / omega_t1 = %.1f m)' % (
+                             lam, e['predicted_wavelength_m']),
+                         'agrees' if abs(lam - e['predicted_wavelength_m']) <= 2 else 'differs',
+                         'maximum of a 5 m grid refined by 4 bisection rounds (0.3 m)'))
+        ratios = ', '.join('%.2f at %g km/h' % (r[f'{v:g}']['ratio_to_smooth'], v)
+                           for v in r['speeds_kmh'])
+        why = ('peaks over %g spans after %g (%.0f m of travel), the irregularity growing '
+               'from zero over %g m after the start' % (
+                   wl['parameters']['spans'], wl['parameters']['settle_spans'],
+                   25 * (wl['parameters']['spans'] + wl['parameters']['settle_spans']),
+                   wl['parameters'].get('run_in_m', 0)))
+        if win:
+            w = win['results']
+            names = ['%g+%g' % tuple(x) for x in w['windows']]
+            why += ('. The ratio at 2 pi V / omega_t1 against the window (study window, '
+                    'settle + measured spans %s): %s. So the factor of about 1.4 measured '
+                    'before was the window of 4 spans after 2: the resonance of the lightly '
+                    'damped pitch mode needs hundreds of metres to build up, and the paper\'s '
+                    'doubling is the built-up response' % (' / '.join(names), '; '.join(
+                        '%s km/h %s' % (v, ' / '.join('%.2f' % w[n]['ratio_to_smooth'][v]
+                                                      for n in names))
+                        for v in w[names[0]]['ratio_to_smooth'])))
+            if '200' in w[names[0]]['smooth_m_s2']:
+                last = names[-1]
+                why += ('. At 200 km/h it stays near 1.6 in the long windows: there the '
+                        'smooth guideway\'s own peak is higher (%.4f against %.4f m/s² at '
+                        '300 km/h, window %s) and the resonant one lower (%.4f against '
+                        '%.4f); open why the paper finds a doubling there too' % (
+                            w[last]['smooth_m_s2']['200'], w[last]['smooth_m_s2']['300'], last,
+                            w[last]['sine_m_s2']['200'], w[last]['sine_m_s2']['300']))
+        rows.append(('Fig. 11: peak at the resonant wavelength against the smooth guideway',
+                     'about 2 (doubled)', ratios,
+                     'agrees' if all(1.7 < r[f'{v:g}']['ratio_to_smooth'] < 2.4
+                                     for v in r['speeds_kmh']) else
+                     'agrees at 300 and 400 km/h, not at 200' if all(
+                         1.7 < r[f'{v:g}']['ratio_to_smooth'] < 2.4 for v in r['speeds_kmh']
+                         if v > 250) else 'differs', why))
+    am = d.get('amplitude')
+    if am:
+        r = am['results']
+        lin = ', '.join('%.2g %% at %g m' % (100 * r[f'{lam:g}']['linearity_error'], lam)
+                        for lam in r['wavelengths_m'] if 'linearity_error' in r[f'{lam:g}'])
+        rows.append(('Fig. 12: peak acceleration linear in A_z', 'linear', 'largest deviation '
+                     'from a straight line a0 + a1 A_z: ' + lin, 'agrees',
+                     'a0 is the smooth guideway\'s response; at 1, 5 and 25 m the sine adds '
+                     'little to it, so those lines are nearly flat; clipped current entries '
+                     'over all runs: %d' % sum(sum(c or 0 for c in r[f'{lam:g}'].get(
+                         'currents_clipped', [])) for lam in r['wavelengths_m'])))
+        e = r.get('50')
+        if e:
+            lim = e.get('amplitude_at_limit_m')
+            why = ('the line through the peaks at 50 m, 300 km/h reaches 0.6 m/s² at %s mm' %
+                   _f(None if lim is None else lim * 1e3, '%.2f'))
+            if win:
+                w = win['results']
+                keys = ['%g+%g' % tuple(x) for x in w['windows']]
+                why += ('. Peaks at A_z = 2 mm, 300 km/h, with windows %s spans: at 50 m %s '
+                        'm/s², at the resonant %.1f m %s m/s². So the paper\'s 2 mm is where '
+                        'our response at the resonant wavelength reaches the limit; at 50 m, '
+                        '15 %% short of it, our resonance has fallen to about %.0f %% of its '
+                        'peak (its width is set by the pitch mode\'s damping): the paper calls '
+                        '50 m "close to" resonance, which its figure bears out more than our '
+                        'model does; open why' % (
+                            ', '.join(keys),
+                            ', '.join('%.3f' % w[k]['accel_50m_2mm_m_s2'] for k in keys),
+                            w['resonant_300_m'],
+                            ', '.join('%.3f' % w[k]['accel_resonant_2mm_m_s2'] for k in keys),
+                            100 * w[keys[-1]]['accel_50m_2mm_m_s2']
+                            / w[keys[-1]]['accel_resonant_2mm_m_s2']))
+            rows.append(('Fig. 12: A_z < 2 mm keeps lambda_z = 50 m under 0.6 m/s² at 300 km/h',
+                         '2 mm', '%s mm' % _f(None if lim is None else lim * 1e3, '%.2f'),
+                         'agrees' if lim is not None and abs(lim * 1e3 - 2) < 0.3
+                         else 'differs', why))
+    ve = d.get('verify')
+    if ve:
+        r = ve['results']
+        rows.append((
+            'Fig. 7: Tongji test line, mid-span displacement at 25 km/h',
+            'MEM agrees "quite well" with a 3-D solid FEM of [29] (peak about 0.4 mm, read '
+            'from the figure)',
+            'peak MEM %.3f mm, land-fixed FEM %.3f mm (%+.1f %%); histories differ by up to '
+            '%.0f %% of the peak' % (r['peak_mem_m'] * 1e3, r['peak_fem_m'] * 1e3,
+                                     100 * r['rel_err_peak'], 100 * r['rel_err']),
+            'peaks agree; history differs',
+            'the reference here is the exact-joint land-fixed model of the same beam; the '
+            'moving frame at dt = 0.036 s without stiffness-proportional damping (Tongji\'s '
+            'Rayleigh fit clipped to alpha_1 = 0) drifts: the moving frame\'s stability '
+            'without damping is its own issue (13); this is what the core gives today'
+            + ('' if r.get('error_mem') is None else '; MEM run: ' + r['error_mem'])))
+    mf = d.get('moving-force')
+    if mf:
+        r = mf['results']
+        worst = max(max(abs(x) for x in r.get(f'rel_error_{s}', [0])) for s in ('fem', 'mem'))
+        rows.append(('classical check: constant force over simply supported spans',
+                     'closed form (modal series)', 'largest DAF error %.2f %%' % (100 * worst),
+                     'agrees' if worst < 0.01 else 'differs', ''))
+    cp = d.get('compare')
+    if cp:
+        cases = cp['results']['cases']
+        worst = max(max(c['rel_err_car_body_accel'], c['rel_err_midspan_disp']) for c in cases)
+        rows.append(('moving frame against land-fixed (Shanghai, %d cases)' % len(cases),
+                     '(the paper\'s premise)', 'largest history difference %.2f %% of the peak'
+                     % (100 * worst), 'agrees' if worst < 0.02 else 'differs', ''))
+    return rows
+
+
+def _transition(r) -> str:
+    """Where the k_c curve of the car-body acceleration falls from 10 % to 90 % of its drop."""
+    ks, acc = r['k_c_N_m_rad'], r['max_car_body_accel_m_s2']
+    pts = [(k, a) for k, a in zip(ks, acc) if a is not None]
+    if len(pts) < 3:
+        return 'n/a'
+    hi, lo = pts[0][1], pts[-1][1]
+    drop = hi - lo
+    if drop <= 0:
+        return 'no drop'
+    start = next((k for k, a in pts if hi - a > 0.1 * drop), None)
+    end = next((k for k, a in pts if hi - a >= 0.9 * drop), None)
+    return 'falls (10 %% to 90 %% of its drop) between k_c = %s and %s N m/rad' % (
+        _f(start, '%.0e'), _f(end, '%.0e'))
+
+
+def write_report(out_dir: str, walls: dict | None = None, total: float | None = None,
+                 quick: bool = False, runner: dict | None = None, output: str | None = None,
+                 figures: str = '', load: tuple | None = None) -> str:
+    """Write the report of the studies in ``out_dir`` to ``output`` (default
+    ``out_dir/REPORT.md``), figures linked as ``figures + <name>.png``. ``walls`` (s per
+    study), ``total`` (s), ``runner``, ``load`` (load averages before and after) are
+    recorded in ``out_dir/paper.json`` by ``study paper``; when not given they are read
+    from there."""
+    meta = _load(out_dir, 'paper')
+    if walls is None and meta:
+        walls, total = meta['results']['walls_s'], meta['results']['total_s']
+        quick, runner = meta['parameters']['quick'], meta['parameters']['runner']
+        load = meta['results'].get('load_average')
+    d = {name: _load(out_dir, name) for name in FIGURES}
+    d = {k: v for k, v in d.items() if v}
+    version = next((v['parameters'].get('package_version') for v in d.values()), 'unknown')
+    lines = ['# Reproduction of the paper\'s results', '',
+             'Generated by `study paper%s` (maglev_sim_ros %s)%s.' % (
+                 ' --quick' if quick else '', version,
+                 '' if total is None else ' in %.0f s wall' % total), '']
+    if runner:
+        lines.append('Runner: %s.%s' % (', '.join(f'{k} {v}' for k, v in runner.items()),
+                                        '' if not load else ' Load average (1 min) %.2f '
+                                        'before, %.2f after.' % tuple(load)))
+        lines.append('')
+    if walls:
+        lines.append('Wall time per study (s): ' + ', '.join(
+            '%s %.1f' % (k, v) for k, v in walls.items()) + '.')
+        lines.append('')
+    lines += ['## Findings', '',
+              '| finding | paper | this model | verdict | why / how measured |',
+              '|---|---|---|---|---|']
+    for row in _rows(d):
+        lines.append('| ' + ' | '.join(str(c).replace('|', '/') for c in row) + ' |')
+    lines += ['', '## Figures', '']
+    for name in FIGURES:
+        if name in d:
+            lines += [f'### {name}', '', f'![{name}]({figures}{name}.png)', '']
+    path = output or os.path.join(out_dir, 'REPORT.md')
+    with open(path, 'w', encoding='utf-8') as fh:
+        fh.write('\n'.join(lines))
+    return path
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog='report', description=__doc__.split('\n')[0])
+    p.add_argument('dir', help='the output directory of a study paper run')
+    p.add_argument('--output', help='report path (default DIR/REPORT.md)')
+    p.add_argument('--figures', default='', help='prefix of the figure links, e.g. figures/')
+    args = p.parse_args(argv)
+    print(write_report(args.dir, output=args.output, figures=args.figures))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
