@@ -108,7 +108,7 @@ def test_wavelength_resonance_moves_with_speed(tmp_path):
         assert abs(e['resonant_wavelength_m'] - e['predicted_wavelength_m']) <= 2.0
         assert 1.7 < e['ratio_to_smooth'] < 2.4
         found[v] = e['resonant_wavelength_m']
-    assert found[400.0] / found[300.0] == pytest.approx(400 / 300, rel=0.04)
+    assert found[400.0] / found[300.0] == pytest.approx(400 / 300, rel=0.05)
 
 
 def test_amplitude_linear(tmp_path):

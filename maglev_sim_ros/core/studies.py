@@ -277,13 +277,13 @@ def speed_sweep_study(scenario: Scenario, runner=None, quick: bool = False) -> t
     """Peak car-body acceleration against speed, 100-600 km/h (the paper's Fig. 8).
 
     A uniform grid (25 km/h; quick: 50 km/h up to 500 km/h, dt = 2 ms, whose moving frame
-    steps up to 540 km/h), then bisection rounds (4; quick:
-    3) around the sampled maximum and around the smallest value above it. Returns
-    ``(results, parameters)``; ``results`` has ``speed_kmh``, ``max_car_body_accel_m_s2``,
+    steps up to 540 km/h), then 4 bisection rounds around the sampled maximum and around the
+    smallest value above it. Returns ``(results, parameters)``; ``results`` has
+    ``speed_kmh`` (the speeds run, :func:`snap_speed`), ``max_car_body_accel_m_s2``,
     ``max_midspan_disp_m``, ``peak_speed_kmh``, ``minimum_speed_kmh`` (the minimum above
     the peak), ``critical_speed_kmh`` (Eq. 11), ``errors``.
     """
-    step, rounds, top = (50.0, 3, 500.0) if quick else (25.0, 4, 600.0)
+    step, rounds, top = (50.0, 4, 500.0) if quick else (25.0, 4, 600.0)
     window = _window(quick)
     base = scenario.with_values(**{'simulation.dt': 0.002}) if quick else scenario
     grid = list(np.arange(100.0, top + 1e-9, step))
@@ -396,14 +396,14 @@ def wavelength_study(scenario: Scenario, runner=None, quick: bool = False,
     """Peak car-body acceleration against the sine wavelength lambda_z (the paper's Fig. 11).
 
     lambda_z 10-100 m (5 m; quick: 40-100 m by 10 m at 300 and 400 km/h), ``A_z`` (m), at
-    each speed, then bisection rounds (4; quick: 2) around each speed's maximum; peaks over
+    each speed, then bisection rounds (4; quick: 3) around each speed's maximum; peaks over
     ``window`` (:data:`WINDOW` also when quick: the resonance needs it to build up).
     ``resonant_wavelength_m`` is the sampled maximum; ``predicted_wavelength_m`` =
     2 pi V / omega_t1; ``ratio_to_smooth``: that maximum over the smooth guideway's (same
     window)."""
     if speeds_kmh is None:
         speeds_kmh = (300.0, 400.0) if quick else (200.0, 300.0, 400.0)
-    step, rounds, lo = (10.0, 2, 40.0) if quick else (5.0, 4, 10.0)
+    step, rounds, lo = (10.0, 3, 40.0) if quick else (5.0, 4, 10.0)
     grid = list(np.arange(lo, 100.0 + 1e-9, step))
     omega = vehicle_eigen(scenario)['vehicle_omega_rad_s'][0]
     scenario = _with_run_in(scenario)
@@ -517,7 +517,8 @@ def verify_study(scenario: Scenario, runner=None, quick: bool = False) -> tuple:
     """The paper's verification (Fig. 7): the Tongji test line, 10-DOF vehicle, 25 km/h,
     dt = 0.036 s: the deflection history of the first mid-span ahead of the front magnet,
     moving frame against land-fixed. ``rel_err``: largest difference over the land-fixed
-    run's peak (:func:`history_error`)."""
+    run's peak (:func:`history_error`); ``rel_err_loaded``: the same while a magnet is on
+    that span (until ``loaded_until_s``)."""
     from .sweep import run_cases
     L = scenario.guideway.L
     from .simulation import start_position
@@ -532,10 +533,16 @@ def verify_study(scenario: Scenario, runner=None, quick: bool = False) -> tuple:
     mem, fem = run_cases(fixed_point_history, cases, runner, desc='verify')
     n = min(len(mem['deflection_m']), len(fem['deflection_m']))
     a, b = np.array(mem['deflection_m'][:n]), np.array(fem['deflection_m'][:n])
+    # while a magnet is on the span of that mid-span
+    pos = s0 + scenario.simulation.speed * np.array(fem['time_s'][:n])
+    offs = np.asarray(scenario.vehicle.magnet_offsets)
+    on = np.any(np.abs(pos[:, None] + offs[None, :] - X) < L / 2, axis=1)
     res = {'time_s': fem['time_s'], 'midspan_disp_mem_m': mem['deflection_m'],
            'midspan_disp_fem_m': fem['deflection_m'], 'peak_mem_m': float(np.max(np.abs(a))),
            'peak_fem_m': float(np.max(np.abs(b))), 'rel_err': history_error(a, b),
            'rel_err_peak': float(np.max(np.abs(a)) / np.max(np.abs(b)) - 1.0),
+           'rel_err_loaded': history_error(a[on], b[on]) if on.any() else None,
+           'loaded_until_s': float(np.array(fem['time_s'][:n])[on][-1]) if on.any() else None,
            'error_mem': mem['error'], 'error_fem': fem['error'], 'midspan_X_m': X}
     return res, {'duration_s': duration, 'dt_s': scenario.simulation.dt,
                  'speed_kmh': scenario.simulation.speed * 3.6}

@@ -112,7 +112,7 @@ def _run_dask(fn, cases, address, results, bar) -> None:
         raise ValueError('--scheduler needs the dask and distributed packages '
                          '(pip install dask distributed)') from None
     try:
-        client = Client(address, timeout='5s', set_as_default=False)
+        client = Client(address, timeout='5s')  # the default client while it runs
     except OSError as exc:
         raise ValueError(f'scheduler {address}: cannot connect ({exc})') from None
     try:

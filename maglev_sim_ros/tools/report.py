@@ -118,13 +118,20 @@ def _rows(d: dict) -> list[tuple]:
         om = None
         if kpk is not None and 'omega_vs_k_s_rad_s' in r:
             om = r['omega_vs_k_s_rad_s'][r['k_s_N_m'].index(kpk)]
-        spike = '' if kpk is None or apk <= 1.2 * hi_s else (
-            '; not a plain S: a resonance peak of %.3f m/s² at k_s = %.2g N/m, where the '
-            'car-body modes are at %s rad/s (span passing 2 pi V / L = %.1f rad/s, its '
-            'second harmonic %.1f): open which excitation it meets; a grid of whole decades '
-            'over a short window (--quick) reads it as an S'
-            % (apk, kpk, ' and '.join('%.1f' % x for x in (om or [])),
-               r['span_passing_rad_s'], 2 * r['span_passing_rad_s']))
+        spike = ''
+        if kpk is not None and apk > 1.2 * hi_s and om:
+            f = r['span_passing_rad_s']
+            meets = abs(om[0] / f - 1) < 0.05
+            spike = ('; not a plain S: a resonance peak of %.3f m/s² at k_s = %.2g N/m, where '
+                     'the car-body modes are at %s rad/s, %s the span-passing frequency '
+                     '2 pi V / L = %.1f rad/s (Eq. 11\'s resonance, reached at 300 km/h by the '
+                     'stiffer secondary suspension); a grid of whole decades misses it '
+                     '(the modes are at %.1f rad/s at 1e6 N/m and %.1f at 1e7 N/m), so our '
+                     '--quick run reads as an S, and so would the paper\'s curve on such a '
+                     'grid; the upper level at 1e8 N/m stays open' % (
+                         apk, kpk, ' and '.join('%.1f' % x for x in om),
+                         'meeting' if meets else 'not at', f,
+                         _omega_at(r, 1e6), _omega_at(r, 1e7)))
         rows.append(('Fig. 9b: S-curve against k_s, plateaus',
                      '0.01 m/s² (k_s < 1e5 N/m), about 0.15 m/s² (k_s > 1e8 N/m)',
                      '%.4f m/s², %.3f m/s² (k_s = 1e8 N/m)' % (lo_s, hi_s),
@@ -134,8 +141,11 @@ def _rows(d: dict) -> list[tuple]:
     co = d.get('coupling')
     if co:
         r = co['results']
+        text, start, end = _transition(r)
         rows.append(('Fig. 10: S-curve against k_c; hinge-like below 1e8, rigid above 1e11',
-                     'as stated', _transition(r), '', ''))
+                     'as stated', text,
+                     'agrees' if start and end and start >= 1e8 * 0.99 and end <= 1e11 * 1.01
+                     else 'differs', 'the car-body acceleration\'s curve'))
         rows.append(('Fig. 10a: car-body acceleration, k_c >= 1e11 against 1e7',
                      'about 30 % lower', '%s lower' % _pct(r['reduction_accel']),
                      'agrees' if r['reduction_accel'] and abs(r['reduction_accel'] - 0.3) < 0.05
@@ -210,12 +220,12 @@ def _rows(d: dict) -> list[tuple]:
                 w = win['results']
                 keys = ['%g+%g' % tuple(x) for x in w['windows']]
                 why += ('. Peaks at A_z = 2 mm, 300 km/h, with windows %s spans: at 50 m %s '
-                        'm/s², at the resonant %.1f m %s m/s². So the paper\'s 2 mm is where '
-                        'our response at the resonant wavelength reaches the limit; at 50 m, '
-                        '15 %% short of it, our resonance has fallen to about %.0f %% of its '
-                        'peak (its width is set by the pitch mode\'s damping): the paper calls '
-                        '50 m "close to" resonance, which its figure bears out more than our '
-                        'model does; open why' % (
+                        "m/s², at the resonant %.1f m %s m/s². So the paper's 2 mm is close to "
+                        'where our response at the resonant wavelength reaches the limit; at 50'
+                        ' m, 15 %% short of it, our resonance has fallen to about %.0f %% of '
+                        "its peak (its width is set by the pitch mode's damping): the paper "
+                        'calls 50 m "close to" resonance, which its figure bears out more than '
+                        'our model does; open why' % (
                             ', '.join(keys),
                             ', '.join('%.3f' % w[k]['accel_50m_2mm_m_s2'] for k in keys),
                             w['resonant_300_m'],
@@ -229,19 +239,25 @@ def _rows(d: dict) -> list[tuple]:
     ve = d.get('verify')
     if ve:
         r = ve['results']
+        loaded = r.get('rel_err_loaded')
         rows.append((
             'Fig. 7: Tongji test line, mid-span displacement at 25 km/h',
-            'MEM agrees "quite well" with a 3-D solid FEM of [29] (peak about 0.4 mm, read '
-            'from the figure)',
-            'peak MEM %.3f mm, land-fixed FEM %.3f mm (%+.1f %%); histories differ by up to '
-            '%.0f %% of the peak' % (r['peak_mem_m'] * 1e3, r['peak_fem_m'] * 1e3,
-                                     100 * r['rel_err_peak'], 100 * r['rel_err']),
-            'peaks agree; history differs',
-            'the reference here is the exact-joint land-fixed model of the same beam; the '
-            'moving frame at dt = 0.036 s without stiffness-proportional damping (Tongji\'s '
-            'Rayleigh fit clipped to alpha_1 = 0) drifts: the moving frame\'s stability '
-            'without damping is its own issue (13); this is what the core gives today'
-            + ('' if r.get('error_mem') is None else '; MEM run: ' + r['error_mem'])))
+            'the moving frame agrees "quite well" with a 3-D solid FEM of the test line '
+            '(the paper\'s ref. 29)',
+            'peak: moving frame %.3f mm, land-fixed FEM of the same beam %.3f mm (%+.1f %%); '
+            'histories within %s of the peak while the vehicle is on the span (to %.1f s), '
+            'up to %.0f %% over the whole run' % (
+                r['peak_mem_m'] * 1e3, r['peak_fem_m'] * 1e3, 100 * r['rel_err_peak'],
+                _pct(loaded) if loaded is None or loaded >= 0.01 else '%.1f %%' % (
+                    100 * loaded), r.get('loaded_until_s') or 0, 100 * r['rel_err']),
+            'peaks agree; the histories part at the end of the passage',
+            'the reference is the exact-joint land-fixed model, not the paper\'s 3-D model; '
+            'from about 5.5 s, as the last magnets leave the span, the moving frame\'s value '
+            'at that point oscillates with a growing amplitude at dt = 0.036 s (figure): '
+            'the moving frame\'s stability without stiffness-proportional damping '
+            '(Tongji\'s Rayleigh fit has alpha_1 = 0) is its own issue (13); this is what '
+            'the core gives today'
+            + ('' if r.get('error_mem') is None else '; moving-frame run: ' + r['error_mem'])))
     mf = d.get('moving-force')
     if mf:
         r = mf['results']
@@ -259,20 +275,29 @@ def _rows(d: dict) -> list[tuple]:
     return rows
 
 
-def _transition(r) -> str:
-    """Where the k_c curve of the car-body acceleration falls from 10 % to 90 % of its drop."""
+def _omega_at(r, k_s):
+    """The lowest vehicle frequency (rad/s) of the suspension study's k_s nearest ``k_s``."""
+    import math
+    ks = r['k_s_N_m']
+    j = min(range(len(ks)), key=lambda i: abs(math.log(ks[i] / k_s)))
+    return r['omega_vs_k_s_rad_s'][j][0]
+
+
+def _transition(r):
+    """Where the k_c curve of the car-body acceleration falls from 10 % to 90 % of its drop:
+    ``(text, k_c at 10 %, k_c at 90 %)``."""
     ks, acc = r['k_c_N_m_rad'], r['max_car_body_accel_m_s2']
     pts = [(k, a) for k, a in zip(ks, acc) if a is not None]
     if len(pts) < 3:
-        return 'n/a'
+        return 'n/a', None, None
     hi, lo = pts[0][1], pts[-1][1]
     drop = hi - lo
     if drop <= 0:
-        return 'no drop'
+        return 'no drop', None, None
     start = next((k for k, a in pts if hi - a > 0.1 * drop), None)
     end = next((k for k, a in pts if hi - a >= 0.9 * drop), None)
-    return 'falls (10 %% to 90 %% of its drop) between k_c = %s and %s N m/rad' % (
-        _f(start, '%.0e'), _f(end, '%.0e'))
+    return ('falls (10 %% to 90 %% of its drop) between k_c = %s and %s N m/rad' % (
+        _f(start, '%.0e'), _f(end, '%.0e')), start, end)
 
 
 def write_report(out_dir: str, walls: dict | None = None, total: float | None = None,
@@ -288,6 +313,9 @@ def write_report(out_dir: str, walls: dict | None = None, total: float | None = 
         walls, total = meta['results']['walls_s'], meta['results']['total_s']
         quick, runner = meta['parameters']['quick'], meta['parameters']['runner']
         load = meta['results'].get('load_average')
+        cpu = meta['results'].get('cpu_s')
+    else:
+        cpu = None
     d = {name: _load(out_dir, name) for name in FIGURES}
     d = {k: v for k, v in d.items() if v}
     version = next((v['parameters'].get('package_version') for v in d.values()), 'unknown')
@@ -296,9 +324,12 @@ def write_report(out_dir: str, walls: dict | None = None, total: float | None = 
                  ' --quick' if quick else '', version,
                  '' if total is None else ' in %.0f s wall' % total), '']
     if runner:
-        lines.append('Runner: %s.%s' % (', '.join(f'{k} {v}' for k, v in runner.items()),
+        lines.append('Runner: %s.%s' % (', '.join(f'{k}: {v}' for k, v in runner.items()),
                                         '' if not load else ' Load average (1 min) %.2f '
                                         'before, %.2f after.' % tuple(load)))
+        lines.append('')
+    if cpu:
+        lines.append('CPU time of the run and its workers: %.0f s.' % cpu)
         lines.append('')
     if walls:
         lines.append('Wall time per study (s): ' + ', '.join(

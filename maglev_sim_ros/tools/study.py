@@ -382,13 +382,16 @@ def cmd_paper(args) -> int:
         walls[name] = time.perf_counter() - t1
     total = time.perf_counter() - t0
     load = (load0, os.getloadavg()[0])
+    import resource
+    usage = (resource.getrusage(resource.RUSAGE_SELF),
+             resource.getrusage(resource.RUSAGE_CHILDREN))
+    cpu = sum(u.ru_utime + u.ru_stime for u in usage)
     runner = _runner(args).describe()
     sc = _scenario(args)
     _write(args.out, 'paper', _parameters(args, sc, {'runner': runner}, total),
-           {'walls_s': walls, 'total_s': total, 'load_average': load,
+           {'walls_s': walls, 'total_s': total, 'load_average': load, 'cpu_s': cpu,
             'cpu_count': os.cpu_count()})
-    path = report.write_report(args.out, walls, total, quick=args.quick, runner=runner,
-                               load=load)
+    path = report.write_report(args.out)
     print(f'study paper: {total:.1f} s wall (load average {load[0]:.2f} -> {load[1]:.2f}); '
           f'{path}')
     return 0
