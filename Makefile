@@ -28,7 +28,7 @@ $(ROS_ENV_TARGETS): export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 $(ROS_ENV_TARGETS): export ROS_LOG_DIR ?= $(CURDIR)/log/ros
 $(ROS_ENV_TARGETS): export MPLBACKEND ?= Agg
 
-.PHONY: help venv sim test test-fast bench clean distclean
+.PHONY: help venv sim test test-fast bench reproduce clean distclean
 
 help:
 	@echo "make venv       create .venv and install requirements-test.txt + this package (editable)"
@@ -36,6 +36,7 @@ help:
 	@echo "make test       run the whole test suite (includes slow cases)"
 	@echo "make test-fast  run the tests not marked slow"
 	@echo "make bench      run every bench/*.py (each prints one JSON line)"
+	@echo "make reproduce  run study paper, write docs/REPRODUCTION.md and docs/figures/"
 	@echo "make clean      remove build/test output;  make distclean  also removes .venv"
 
 venv: $(STAMP)
@@ -63,6 +64,12 @@ bench: venv
 	@set -e; shopt -s nullglob; files=(bench/[!_]*.py); \
 	if [ $${#files[@]} -eq 0 ]; then echo "no bench/*.py yet" >&2; fi; \
 	for f in "$${files[@]}"; do $(VPY) "$$f"; done
+
+# the paper's results (docs/REPRODUCTION.md and docs/figures/) from one full run of study paper
+reproduce: venv
+	rm -rf build/paper && $(VPY) -m maglev_sim_ros.tools.study paper --out build/paper
+	mkdir -p docs/figures && cp build/paper/*.png docs/figures/
+	$(VPY) -m maglev_sim_ros.tools.report build/paper --output docs/REPRODUCTION.md --figures figures/
 
 clean:
 	rm -rf build install log out .pytest_cache .benchmarks *.egg-info
