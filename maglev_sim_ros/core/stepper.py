@@ -47,7 +47,8 @@ Failure
     step is not committed and further steps raise until :meth:`CoupledStepper.reset` (the
     guideway may already have moved on to the failed step's position, so only a reset is
     safe). Bad inputs raise :class:`StepInputError` and leave the
-    state untouched.
+    state untouched. A start position without a physical static equilibrium raises
+    :class:`~.equilibrium.StaticEquilibriumError` from the constructor or :meth:`reset`.
 """
 
 from __future__ import annotations
@@ -63,8 +64,8 @@ from scipy.linalg.blas import dgbmv as _gbmv
 from scipy.linalg.lapack import dgesv as _gesv
 
 from . import compiled
-from .guideway_base import GuidewayModel
 from .equilibrium import static_equilibrium
+from .guideway_base import GuidewayModel
 from .irregularity import make_irregularity
 from .magnet import MagnetModel
 from .newmark import GeneralizedAlphaCoefficients, NewmarkCoefficients

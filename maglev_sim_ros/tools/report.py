@@ -180,19 +180,34 @@ def _rows(d: dict) -> list[tuple]:
             why += ('. The ratio at 2 pi V / omega_t1 against the window (study window, '
                     'settle + measured spans %s): %s. So the factor of about 1.4 measured '
                     'before was the window of 4 spans after 2: the resonance of the lightly '
-                    'damped pitch mode needs hundreds of metres to build up, and the paper\'s '
+                    'damped car-body modes needs hundreds of metres to build up, and the paper\'s '
                     'doubling is the built-up response' % (' / '.join(names), '; '.join(
                         '%s km/h %s' % (v, ' / '.join('%.2f' % w[n]['ratio_to_smooth'][v]
                                                       for n in names))
                         for v in w[names[0]]['ratio_to_smooth'])))
             if '200' in w[names[0]]['smooth_m_s2']:
                 last = names[-1]
-                why += ('. At 200 km/h it stays near 1.6 in the long windows: there the '
-                        'smooth guideway\'s own peak is higher (%.4f against %.4f m/s² at '
-                        '300 km/h, window %s) and the resonant one lower (%.4f against '
-                        '%.4f); open why the paper finds a doubling there too' % (
-                            w[last]['smooth_m_s2']['200'], w[last]['smooth_m_s2']['300'], last,
-                            w[last]['sine_m_s2']['200'], w[last]['sine_m_s2']['300']))
+                veh = wl['parameters']['scenario']['vehicle']
+                filt = {v: _array_filter(veh, w['resonant_wavelength_m'][v])
+                        for v in w[last]['smooth_m_s2']}
+                added = {v: w[last]['sine_m_s2'][v] - w[last]['smooth_m_s2'][v]
+                         for v in filt}
+                why += ('. At 200 km/h it stays near 1.6 in the long windows. The sine adds '
+                        '%s m/s² (200 / 300 / 400 km/h, window %s) to the smooth guideway\'s '
+                        'peak: less at 200 km/h because the eight magnets, 21.7 m from first '
+                        'to last, see a 39 m wave in different phases: the mean of '
+                        'exp(2 pi i x_k / lambda) over the magnets is %s at the three resonant '
+                        'wavelengths, and the added peak over that mean is %s m/s², the same '
+                        'within %s. So in this model the ratio at 200 km/h is set by the '
+                        'magnet array\'s geometric filter (the car-body centre\'s acceleration '
+                        'is the car-body bounce mode\'s, 8.93 rad/s, beside the pitch mode at '
+                        '8.86); open why '
+                        'the paper finds a doubling there too' % (
+                            ' / '.join('%.4f' % added[v] for v in filt), last,
+                            ' / '.join('%.2f' % filt[v] for v in filt),
+                            ' / '.join('%.4f' % (added[v] / filt[v]) for v in filt),
+                            _pct(max(added[v] / filt[v] for v in filt)
+                                 / min(added[v] / filt[v] for v in filt) - 1)))
         rows.append(('Fig. 11: peak at the resonant wavelength against the smooth guideway',
                      'about 2 (doubled)', ratios,
                      'agrees' if all(1.7 < r[f'{v:g}']['ratio_to_smooth'] < 2.4
@@ -273,6 +288,16 @@ def _rows(d: dict) -> list[tuple]:
                      '(the paper\'s premise)', 'largest history difference %.2f %% of the peak'
                      % (100 * worst), 'agrees' if worst < 0.02 else 'differs', ''))
     return rows
+
+
+def _array_filter(vehicle: dict, wavelength: float) -> float:
+    """``|mean_k exp(2 pi i x_k / wavelength)|`` over the magnet positions ``x_k`` (m): how
+    much of a sine's bounce input the magnet array passes (1: all in phase)."""
+    import cmath
+    import math
+    n, a = int(vehicle.get('n_magnets', 8)), float(vehicle['magnet_spacing'])
+    xs = [a * ((n - 1) / 2 - k) for k in range(n)]
+    return abs(sum(cmath.exp(2j * math.pi * x / wavelength) for x in xs)) / n
 
 
 def _omega_at(r, k_s):
