@@ -238,15 +238,17 @@ def _rows(d: dict) -> list[tuple]:
                         "m/s², at the resonant %.1f m %s m/s². So the paper's 2 mm is close to "
                         'where our response at the resonant wavelength reaches the limit; at 50'
                         ' m, 15 %% short of it, our resonance has fallen to about %.0f %% of '
-                        "its peak (its width is set by the pitch mode's damping): the paper "
+                        "its peak (its width is set by the car-body modes' damping): the paper "
                         'calls 50 m "close to" resonance, which its figure bears out more than '
-                        'our model does; open why' % (
+                        'our model does; reading the paper\'s A_z as peak-to-peak would put '
+                        'our limit at %.1f mm peak-to-peak, further away; open why' % (
                             ', '.join(keys),
                             ', '.join('%.3f' % w[k]['accel_50m_2mm_m_s2'] for k in keys),
                             w['resonant_300_m'],
                             ', '.join('%.3f' % w[k]['accel_resonant_2mm_m_s2'] for k in keys),
                             100 * w[keys[-1]]['accel_50m_2mm_m_s2']
-                            / w[keys[-1]]['accel_resonant_2mm_m_s2']))
+                            / w[keys[-1]]['accel_resonant_2mm_m_s2'],
+                            2e3 * (lim or 0)))
             rows.append(('Fig. 12: A_z < 2 mm keeps lambda_z = 50 m under 0.6 m/s² at 300 km/h',
                          '2 mm', '%s mm' % _f(None if lim is None else lim * 1e3, '%.2f'),
                          'agrees' if lim is not None and abs(lim * 1e3 - 2) < 0.3
