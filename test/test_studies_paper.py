@@ -45,8 +45,8 @@ def run_quick(tmp_path, name, *extra):
 # ---------------------------------------------------------------------------- the figures
 def test_verify_tongji(tmp_path):
     """Fig. 7: the first mid-span ahead of the vehicle rises as the vehicle crosses its span
-    and falls back; moving frame and land-fixed peaks agree (their histories are what the
-    core gives today, see issue 13)."""
+    and falls back; moving frame and land-fixed agree, peaks and the whole history (the
+    moving frame's time integration is stable without stiffness-proportional damping)."""
     doc = run_quick(tmp_path, 'verify')
     res = doc['results']
     assert doc['parameters']['scenario']['name'] == 'tongji_test_line'
@@ -55,7 +55,8 @@ def test_verify_tongji(tmp_path):
     assert abs(fem[0]) < 0.1 * res['peak_fem_m']  # the vehicle starts before the span
     # static deflection scale of the span under the vehicle's share: a few tenths of a mm
     assert 0.2e-3 < res['peak_fem_m'] < 0.8e-3
-    assert res['peak_mem_m'] == pytest.approx(res['peak_fem_m'], rel=0.05)
+    assert res['peak_mem_m'] == pytest.approx(res['peak_fem_m'], rel=0.01)
+    assert res['rel_err'] < 0.02  # max history difference / land-fixed peak
     assert set(res) >= {'time_s', 'midspan_disp_mem_m', 'midspan_disp_fem_m', 'peak_mem_m',
                         'peak_fem_m', 'rel_err'}
 

@@ -35,6 +35,13 @@ def _pct(x):
     return 'n/a' if x is None else '%.0f %%' % (100 * x)
 
 
+def _small_pct(x):
+    """A fraction as a percentage with the digits a small one needs (``n/a`` for None)."""
+    if x is None:
+        return 'n/a'
+    return '%.0f %%' % (100 * x) if x >= 0.01 else '%.2g %%' % (100 * x)
+
+
 def _mean(vals):
     vals = [v for v in vals if v is not None]
     return sum(vals) / len(vals) if vals else None
@@ -257,23 +264,24 @@ def _rows(d: dict) -> list[tuple]:
     if ve:
         r = ve['results']
         loaded = r.get('rel_err_loaded')
+        whole = r['rel_err']
+        agrees = whole < 0.02
         rows.append((
             'Fig. 7: Tongji test line, mid-span displacement at 25 km/h',
             'the moving frame agrees "quite well" with a 3-D solid FEM of the test line '
             '(the paper\'s ref. 29)',
-            'peak: moving frame %.3f mm, land-fixed FEM of the same beam %.3f mm (%+.1f %%); '
-            'histories within %s of the peak while the vehicle is on the span (to %.1f s), '
-            'up to %.0f %% over the whole run' % (
+            'peak: moving frame %.3f mm, land-fixed FEM of the same beam %.3f mm (%+.2f %%); '
+            'history difference %s of the peak while the vehicle is on the span (to %.1f s), '
+            '%s over the whole run' % (
                 r['peak_mem_m'] * 1e3, r['peak_fem_m'] * 1e3, 100 * r['rel_err_peak'],
-                _pct(loaded) if loaded is None or loaded >= 0.01 else '%.1f %%' % (
-                    100 * loaded), r.get('loaded_until_s') or 0, 100 * r['rel_err']),
-            'peaks agree; the histories part at the end of the passage',
+                _small_pct(loaded), r.get('loaded_until_s') or 0, _small_pct(whole)),
+            'agrees' if agrees else 'peaks agree; the histories part at the end of the passage',
             'the reference is the exact-joint land-fixed model, not the paper\'s 3-D model; '
-            'from about 5.5 s, as the last magnets leave the span, the moving frame\'s value '
-            'at that point oscillates with a growing amplitude at dt = 0.036 s (figure): '
-            'the moving frame\'s stability without stiffness-proportional damping '
-            '(Tongji\'s Rayleigh fit has alpha_1 = 0) is its own issue (13); this is what '
-            'the core gives today'
+            'the Tongji girder has no stiffness-proportional damping (its Rayleigh fit gives '
+            'alpha_1 < 0, clipped to 0), the case where the moving frame needs a time '
+            'integration that is stable without damping (docs/mem.md, section 6)'
+            + ('' if agrees else '; the moving frame\'s history departs from the land-fixed '
+               'one by more than 2 % of the peak: see the figure')
             + ('' if r.get('error_mem') is None else '; moving-frame run: ' + r['error_mem'])))
     mf = d.get('moving-force')
     if mf:
