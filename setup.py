@@ -13,7 +13,8 @@ setup(
         ('share/ament_index/resource_index/packages',
             ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + package_name + '/config',
+            sorted(glob('config/*.yaml')) + sorted(glob('config/*.json'))),
     ],
     # Runtime dependencies come from package.xml (rosdep/apt on a ROS machine);
     # the pinned PyPI wheels for a plain venv are in requirements.txt.
@@ -35,6 +36,8 @@ setup(
             'study = maglev_sim_ros.tools.study:main',
             'sim = maglev_sim_ros.ros.sim_node:main',
             'gap_controller = maglev_sim_ros.ros.gap_controller_node:main',
+            'replay = maglev_sim_ros.tools.replay:main',
+            'analyze = maglev_sim_ros.tools.analyze:main',
         ],
     },
 )

@@ -237,10 +237,23 @@ class MaglevSimNode(Node):
             max_command_wait_ms=self._max_command_wait * 1e3, speed=self.stepper.V,
             target_speed=self._target_speed, paused=self._paused, fault=self._fault,
             recording='attached' if self.taps else 'off')
+        values['wall_s'] = repr(self._wall_elapsed(now))  # every digit: analyze's RTF
         values.update(c)
         stamp_ns = self._stamp_ns()
         self.emit('diagnostics', m.diagnostics_message(stamp_ns, level, text, values),
                   stamp_ns)
+
+    def _wall_elapsed(self, now: float) -> float:
+        """Wall time (s) the step loop has run: what the summary's ``wall_s`` is at the end.
+
+        Published in the diagnostics (``wall_s``, with every digit, not the 6 significant
+        digits of the other floats), so that a recording gives the run's real-time factor
+        exactly (``analyze``): 0 before the loop starts, the final ``wall_s`` once it has
+        ended."""
+        if self._wall_running > 0.0:
+            return self._wall_running
+        t_start = getattr(self, '_t_start', None)
+        return now - t_start if t_start is not None else 0.0
 
     # ------------------------------------------------------------------ inputs
     def _on_command(self, msg) -> None:

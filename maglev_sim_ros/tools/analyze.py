@@ -1,0 +1,599 @@
+"""``analyze``: turn recordings into plots, one CSV per topic, a summary and a comparison.
+
+::
+
+    analyze FILE.mcap --out DIR
+    analyze A.mcap B.mcap [...] --out DIR
+    analyze FILE.mcap --recover FIXED.mcap [--out DIR]
+
+One recording: ``DIR`` receives
+
+- ``gaps.png``, ``currents.png``, ``magnet_accelerations.png`` (per magnet),
+  ``car_body_acceleration.png`` (with the +-0.6 m/s^2 comfort limit drawn),
+  ``midspan_displacement.png``, ``speed_position.png``;
+- one CSV per topic (``/car_body/accel`` -> ``car_body_accel.csv``), one row per message, a
+  header row; columns ``log_time_ns`` then the message flattened: joint names for
+  ``JointState`` (``magnet_1`` ... when one of position/velocity/effort is filled, else
+  ``magnet_1/position`` ...), the status fields and every key for ``DiagnosticArray``,
+  ``data/0`` ... for arrays, dotted field paths otherwise; floats written exactly
+  (shortest repr that reads back to the same double);
+- ``summary.json`` (below).
+
+Several recordings: the same plots with the runs overlaid (labels from the file names),
+each run's CSVs and ``summary.json`` in ``DIR/<label>/``, and their summaries side by side
+in ``comparison.csv`` and ``comparison.md`` (one row per key, one column per run).
+
+``--recover FIXED.mcap`` first rewrites a recording cut short by a crash into a finalised
+file (:func:`maglev_sim_ros.recording.reader.recover`); a cut-short file is also analysed
+as it is, without recovering it (what it holds, and one line on stderr saying where it
+ends).
+
+summary.json
+    Under the key names of the ``sim`` node's summary line, computed from the recorded
+    messages with the node's own definitions (``MaglevSimNode._track``):
+
+    - ``max_car_body_acceleration_m_s2``: the largest ``|car_body/accel linear.z|`` (the
+      node tracks ``|car-body acceleration|``; the message's z is up, REP 103, the core's
+      down, so the sign does not matter for the peak), starting from 0 and including the
+      initial state the node publishes before its first step;
+    - ``min_gap_m`` / ``max_gap_m``: over every gap of every ``magnet_states``;
+    - ``digest``: the node's SHA-256 of its per-magnet outputs (gap, gap rate, magnet
+      velocity, magnet acceleration, current, force, guideway deflection, irregularity, as
+      float64, for the initial state, every step and every reset), rebuilt from
+      ``magnet_states``, ``magnet_feedback`` and ``guideway_state``;
+    - ``steps``: the clock messages whose stamp is later than the one before (each step
+      publishes the clock once; the initial state and a reset publish it at time 0);
+      ``sim_time_s = steps * dt`` with ``dt`` the clock's step;
+    - ``wall_s``, ``real_time_factor`` (= ``sim_time_s / wall_s``), ``steps_per_s``: from
+      the diagnostics' ``wall_s`` (the node publishes its loop's wall time in every
+      diagnostics message and once more when the loop ends); 6 significant digits, as the
+      diagnostics carry them;
+    - ``mode``, ``controller``, ``fault``, ``max_lateness_ms``, ``max_command_wait_ms``
+      and every counter (``commands_received`` ... ``resets``): from the last diagnostics
+      message (the node's final one, published when the run ends);
+
+    and more: ``duration_s`` (first to last log time), ``max_midspan_displacement_m``
+    (largest ``|midspan_displacement|``), ``max_current_a``, ``min_current_a``,
+    ``max_magnet_acceleration_m_s2``, ``fault_events`` (each diagnostics message whose
+    ``faults`` counter went up: time, fault text, level), ``commands_recorded`` and
+    ``speed_commands_recorded`` (received commands in the file), ``messages`` (per topic),
+    ``state_every_step`` and ``recording`` (how the file ends).
+
+    The peaks and the digest equal the node's only when the state was published every
+    step (``publish_rate`` 0, the default): ``state_every_step`` says whether it was; if
+    not, the peaks are those of the published samples and ``digest`` is null. Realtime's
+    ``p99_lateness_ms`` and ``drift_ms`` are not in the diagnostics, so not in the summary.
+
+Errors: a missing file, a file that is not MCAP, an unknown message type or a bad option:
+one line on stderr, exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import hashlib
+import json
+import math
+from pathlib import Path
+import re
+import sys
+
+import numpy as np
+
+from ..recording.reader import open_recording, recover, RecordingError
+
+EXIT_BAD_INPUT = 2
+COMFORT_LIMIT = 0.6  # m/s^2: the car-body acceleration limit drawn on the plots
+N_MAGNETS = 8
+MAGNET_NAMES = tuple(f'magnet_{k}' for k in range(1, N_MAGNETS + 1))
+#: the node's summary keys taken from its last diagnostics message, as ints
+COUNTERS = ('commands_received', 'commands_rejected', 'commands_clamped', 'commands_stale',
+            'commands_unattributed', 'commands_ignored', 'command_timeouts',
+            'speed_commands_received', 'speed_commands_rejected', 'contact_events',
+            'divergence_events', 'faults', 'late_steps', 'currents_clipped', 'resets')
+LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+
+
+class _BadOption(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _BadOption(message)
+
+
+# ---------------------------------------------------------------------------- flattening
+def _flat_fields(msg, prefix=''):
+    """``[(column, value)]`` of a message: dotted paths, primitive arrays by index."""
+    out = []
+    for name in msg.get_fields_and_field_types():
+        v = getattr(msg, name)
+        col = f'{prefix}{name}'
+        if hasattr(v, 'get_fields_and_field_types'):
+            out.extend(_flat_fields(v, col + '.'))
+        elif isinstance(v, (list, tuple)) or hasattr(v, 'tolist') or type(v).__name__ == 'array':
+            items = list(v)
+            if items and hasattr(items[0], 'get_fields_and_field_types'):
+                out.append((col, json.dumps([_as_dict(x) for x in items])))
+            else:
+                out.extend((f'{col}/{k}', x) for k, x in enumerate(items))
+        else:
+            out.append((col, v))
+    return out
+
+
+def _as_dict(msg):
+    return {name: (_as_dict(getattr(msg, name))
+                   if hasattr(getattr(msg, name), 'get_fields_and_field_types')
+                   else _plain(getattr(msg, name)))
+            for name in msg.get_fields_and_field_types()}
+
+
+def _plain(v):
+    if isinstance(v, (bool, int, float, str)):
+        return v
+    try:
+        return list(v)
+    except TypeError:
+        return str(v)
+
+
+def flatten(msg_type: str, msg):
+    """``[(column, value)]`` of one message, as the CSV writes it (module docstring)."""
+    if msg_type == 'sensor_msgs/msg/JointState':
+        out = [('stamp_ns', msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)]
+        arrays = [(f, getattr(msg, f)) for f in ('position', 'velocity', 'effort')
+                  if len(getattr(msg, f))]
+        for field, arr in arrays:
+            for name, x in zip(msg.name, arr):
+                out.append((name if len(arrays) == 1 else f'{name}/{field}', x))
+        return out
+    if msg_type == 'diagnostic_msgs/msg/DiagnosticArray':
+        out = [('stamp_ns', msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)]
+        for k, st in enumerate(msg.status):
+            pre = '' if k == 0 else f'status{k}/'
+            out += [(pre + 'level', LEVEL_NAMES.get(_level(st.level), str(_level(st.level)))),
+                    (pre + 'name', st.name), (pre + 'message', st.message),
+                    (pre + 'hardware_id', st.hardware_id)]
+            out += [(pre + kv.key, kv.value) for kv in st.values]
+        return out
+    if msg_type == 'std_msgs/msg/Float64MultiArray':
+        dims = msg.layout.dim
+        out = [('label', dims[0].label if dims else ''),
+               ('data_offset', msg.layout.data_offset)]
+        return out + [(f'data/{k}', x) for k, x in enumerate(msg.data)]
+    return _flat_fields(msg)
+
+
+def _level(level) -> int:
+    return level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+
+
+def _cell(v):
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    return v
+
+
+def csv_name(topic: str) -> str:
+    """The CSV file name of a topic: ``/car_body/accel`` -> ``car_body_accel.csv``."""
+    return re.sub(r'[^A-Za-z0-9_.-]+', '_', topic.strip('/')) + '.csv'
+
+
+# ---------------------------------------------------------------------------- one run
+class Run:
+    """One recording, read and decoded once: per-topic tables, time series, summary."""
+
+    def __init__(self, path, label: str | None = None):
+        self.path = Path(path)
+        self.label = label or self.path.stem
+        self.rec = open_recording(self.path)
+        self.rec.check_types()
+        self.tables = collections.OrderedDict()  # topic -> [columns], [rows]
+        self._collect()
+
+    def _collect(self) -> None:
+        rows = collections.OrderedDict()
+        cols = {}
+        self.first_ns = self.last_ns = None
+        series = collections.defaultdict(list)
+        diags = []
+        for rec, msg in self.rec.decoded():
+            t = rec.log_time_ns
+            if self.first_ns is None:
+                self.first_ns = t
+            self.last_ns = t
+            flat = flatten(rec.msg_type, msg)
+            c = cols.setdefault(rec.topic, {})
+            for name, _ in flat:
+                c.setdefault(name, len(c))
+            rows.setdefault(rec.topic, []).append((t, dict(flat)))
+            self._take(rec.topic, msg, t, series, diags)
+        for topic, r in rows.items():
+            names = list(cols[topic])
+            self.tables[topic] = (['log_time_ns'] + names,
+                                  [[t] + [_cell(d.get(n, '')) for n in names] for t, d in r])
+        self.series = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+        self.diagnostics = diags
+
+    def _take(self, topic, msg, t, s, diags) -> None:
+        """Keep what the plots and the summary need (topic names as the node publishes)."""
+        name = topic.rsplit('/', 1)[-1]
+        if topic.endswith('car_body/accel'):
+            s['acc_t'].append(_stamp(msg.header.stamp))
+            s['acc_z'].append(msg.accel.linear.z)
+        elif name == 'magnet_states':
+            s['ms_t'].append(_stamp(msg.header.stamp))
+            s['gap'].append(list(msg.position))
+            s['gap_rate'].append(list(msg.velocity))
+            s['force'].append(list(msg.effort))
+        elif name == 'magnet_feedback':
+            s['fb_t'].append(_stamp(msg.header.stamp))
+            s['feedback'].append(list(msg.position))
+        elif name == 'guideway_state':
+            s['gw_t'].append(_stamp(msg.header.stamp))
+            s['guideway'].append(list(msg.position))
+        elif name == 'vehicle_state':
+            s['vs_t'].append(_stamp(msg.header.stamp))
+            s['position'].append(msg.position[0] if len(msg.position) else math.nan)
+            s['speed'].append(msg.velocity[0] if len(msg.velocity) else math.nan)
+        elif name == 'clock':
+            s['clock_ns'].append(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+        elif name == 'commands':
+            s['cmd_t'].append(t)
+        elif name == 'speed_command':
+            s['speed_cmd_t'].append(t)
+        elif name == 'diagnostics' and msg.status:
+            diags.append((t, _level(msg.status[0].level),
+                          {kv.key: kv.value for kv in msg.status[0].values}))
+
+    # -------------------------------------------------------------- summary
+    def summary(self) -> dict:
+        """The run's summary (module docstring), from the recorded messages."""
+        s = self.series
+        out = collections.OrderedDict()
+        last = self.diagnostics[-1][2] if self.diagnostics else {}
+        out['mode'] = last.get('mode', '')
+        out['controller'] = last.get('controller', '')
+        clock = s.get('clock_ns', np.zeros(0)).astype(np.int64)
+        if len(clock) == 0 and 'ms_t' in s:  # no clock recorded: the state stamps
+            clock = np.round(s['ms_t'] * 1e9).astype(np.int64)
+        diffs = np.diff(clock)
+        steps = int(np.count_nonzero(diffs > 0))
+        pos = diffs[diffs > 0]
+        dt = 0.0
+        if len(pos):  # the most frequent clock increment (ns) is the step
+            values, counts = np.unique(pos, return_counts=True)
+            dt = int(values[counts.argmax()]) / 1e9
+        out['steps'] = steps
+        out['sim_time_s'] = steps * dt
+        wall = _float(last.get('wall_s'))
+        out['wall_s'] = wall
+        out['real_time_factor'] = out['sim_time_s'] / wall if wall > 0 else 0.0
+        out['steps_per_s'] = steps / wall if wall else 0.0
+        acc = np.abs(s['acc_z']) if 'acc_z' in s else np.zeros(0)
+        out['max_car_body_acceleration_m_s2'] = float(max(0.0, acc.max())) if len(acc) else 0.0
+        gap = s.get('gap', np.zeros((0, N_MAGNETS)))
+        out['min_gap_m'] = float(gap.min()) if gap.size else math.inf
+        out['max_gap_m'] = float(gap.max()) if gap.size else -math.inf
+        out['max_lateness_ms'] = _float(last.get('max_lateness_ms'))
+        out['max_command_wait_ms'] = _float(last.get('max_command_wait_ms'))
+        out['fault'] = last.get('fault', '')
+        every_step = len(gap) > 0 and len(gap) == len(clock)
+        out['digest'] = self._digest() if every_step else None
+        for k in COUNTERS:
+            out[k] = int(last[k]) if k in last else None
+        # beyond the node's summary line
+        out['duration_s'] = ((self.last_ns - self.first_ns) * 1e-9
+                             if self.first_ns is not None else 0.0)
+        gw = s.get('guideway', np.zeros((0, 2 * N_MAGNETS + 1)))
+        out['max_midspan_displacement_m'] = (float(np.abs(gw[:, 2 * N_MAGNETS]).max())
+                                             if gw.size else None)
+        fb = s.get('feedback', np.zeros((0, 3 * N_MAGNETS)))
+        cur = fb[:, 2 * N_MAGNETS:3 * N_MAGNETS] if fb.size else fb
+        out['max_current_a'] = float(cur.max()) if cur.size else None
+        out['min_current_a'] = float(cur.min()) if cur.size else None
+        macc = fb[:, N_MAGNETS:2 * N_MAGNETS] if fb.size else fb
+        out['max_magnet_acceleration_m_s2'] = float(np.abs(macc).max()) if macc.size else None
+        out['fault_events'] = self._fault_events()
+        out['commands_recorded'] = len(s.get('cmd_t', ()))
+        out['speed_commands_recorded'] = len(s.get('speed_cmd_t', ()))
+        out['messages'] = dict(self.rec.message_counts)
+        out['state_every_step'] = bool(every_step)
+        end = self.rec.end
+        out['recording'] = collections.OrderedDict(
+            file=self.path.name, complete=end.complete, finalised=self.rec.finalised,
+            ends=end.describe(self.path),
+            last_log_time_s=(end.last_log_time_ns * 1e-9
+                             if end.last_log_time_ns is not None else None),
+            skipped_chunks=end.skipped_chunks)
+        return out
+
+    def _digest(self) -> str:
+        """The node's digest: SHA-256 of the 8 x 8 per-magnet rows of every state."""
+        s = self.series
+        ms_gap, ms_rate, ms_force = s['gap'], s['gap_rate'], s['force']
+        fb = s.get('feedback')
+        gw = s.get('guideway')
+        n = len(ms_gap)
+        if fb is None or gw is None or len(fb) != n or len(gw) != n:
+            return None
+        h = hashlib.sha256()
+        m = N_MAGNETS
+        block = np.empty((8, m))
+        for k in range(n):
+            block[0], block[1] = ms_gap[k], ms_rate[k]
+            block[2], block[3], block[4] = fb[k, :m], fb[k, m:2 * m], fb[k, 2 * m:3 * m]
+            block[5] = ms_force[k]
+            block[6], block[7] = gw[k, :m], gw[k, m:2 * m]
+            h.update(block)
+        return h.hexdigest()[:16]
+
+    def _fault_events(self) -> list:
+        events = []
+        before = 0
+        for t, level, values in self.diagnostics:
+            n = int(values.get('faults', before) or 0)
+            if n > before:
+                events.append(collections.OrderedDict(
+                    t_s=t * 1e-9, faults=n, level=LEVEL_NAMES.get(level, str(level)),
+                    fault=values.get('fault', ''),
+                    contact_events=int(values.get('contact_events', 0)),
+                    divergence_events=int(values.get('divergence_events', 0))))
+            before = n
+        return events
+
+    # -------------------------------------------------------------- files
+    def write_csvs(self, out: Path) -> dict:
+        """One CSV per topic into ``out``; returns topic -> file name."""
+        names = {}
+        for topic, (header, rows) in self.tables.items():
+            name = csv_name(topic)
+            with open(out / name, 'w', newline='') as f:
+                w = csv.writer(f)
+                w.writerow(header)
+                w.writerows(rows)
+            names[topic] = name
+        return names
+
+
+def _stamp(st) -> float:
+    return st.sec + st.nanosec * 1e-9
+
+
+def _float(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return 0.0
+
+
+def _json_safe(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+# ---------------------------------------------------------------------------- plots
+def plot_runs(runs, out: Path) -> list:
+    """The PNG plots of ``runs`` (overlaid) into ``out``; returns the file names."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    files = []
+    multi = len(runs) > 1
+
+    def per_magnet(fname, title, ylabel, get, scale=1.0):
+        fig, axes = plt.subplots(4, 2, figsize=(11, 9), sharex=True)
+        for j, ax in enumerate(axes.T.ravel()):
+            for run in runs:
+                t, y = get(run)
+                if y is not None and len(y):
+                    ax.plot(t, y[:, j] * scale, lw=0.8, label=run.label)
+            ax.set_title(MAGNET_NAMES[j], fontsize=9)
+            ax.grid(True, lw=0.3)
+        for ax in axes[-1]:
+            ax.set_xlabel('sim time (s)')
+        for ax in axes[:, 0]:
+            ax.set_ylabel(ylabel)
+        if multi:
+            axes[0, 0].legend(fontsize=8)
+        fig.suptitle(title)
+        fig.tight_layout()
+        fig.savefig(out / fname, dpi=90)
+        plt.close(fig)
+        files.append(fname)
+
+    def feedback(k):
+        def get(run):
+            fb = run.series.get('feedback')
+            if fb is None:
+                return None, None
+            return run.series['fb_t'], fb[:, k * N_MAGNETS:(k + 1) * N_MAGNETS]
+        return get
+
+    per_magnet('gaps.png', 'Air gap per magnet', 'gap (mm)',
+               lambda r: (r.series.get('ms_t'), r.series.get('gap')), 1e3)
+    per_magnet('currents.png', 'Magnet current', 'current (A)', feedback(2))
+    per_magnet('magnet_accelerations.png', 'Magnet vertical acceleration (down +)',
+               'acceleration (m/s$^2$)', feedback(1))
+
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    for run in runs:
+        if 'acc_z' in run.series:
+            ax.plot(run.series['acc_t'], run.series['acc_z'], lw=0.8, label=run.label)
+    for y in (COMFORT_LIMIT, -COMFORT_LIMIT):
+        ax.axhline(y, color='red', ls='--', lw=1.0)
+    ax.plot([], [], color='red', ls='--', label=f'comfort limit +-{COMFORT_LIMIT} m/s$^2$')
+    ax.set_xlabel('sim time (s)')
+    ax.set_ylabel('vertical acceleration, z up (m/s$^2$)')
+    ax.set_title('Car-body vertical acceleration')
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / 'car_body_acceleration.png', dpi=90)
+    plt.close(fig)
+    files.append('car_body_acceleration.png')
+
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    for run in runs:
+        gw = run.series.get('guideway')
+        if gw is not None:
+            ax.plot(run.series['gw_t'], gw[:, 2 * N_MAGNETS] * 1e3, lw=0.8, label=run.label)
+    ax.set_xlabel('sim time (s)')
+    ax.set_ylabel('mid-span displacement, down + (mm)')
+    ax.set_title('Guideway mid-span displacement (span under the car body)')
+    ax.grid(True, lw=0.3)
+    if multi:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / 'midspan_displacement.png', dpi=90)
+    plt.close(fig)
+    files.append('midspan_displacement.png')
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for run in runs:
+        if 'speed' in run.series:
+            a1.plot(run.series['vs_t'], run.series['speed'], lw=0.8, label=run.label)
+            a2.plot(run.series['vs_t'], run.series['position'], lw=0.8, label=run.label)
+    a1.set_ylabel('speed (m/s)')
+    a2.set_ylabel('position (m)')
+    a2.set_xlabel('sim time (s)')
+    a1.set_title('Speed and position along the line')
+    for a in (a1, a2):
+        a.grid(True, lw=0.3)
+    if multi:
+        a1.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / 'speed_position.png', dpi=90)
+    plt.close(fig)
+    files.append('speed_position.png')
+    return files
+
+
+# ---------------------------------------------------------------------------- comparison
+def comparison_rows(labels, summaries) -> list:
+    """``[[key, value per run ...]]`` of the summaries' scalar entries (None: absent)."""
+    keys = []
+    for s in summaries:
+        for k, v in s.items():
+            if k not in keys and (v is None or isinstance(v, (int, float, str, bool))):
+                keys.append(k)
+    rows = []
+    for k in keys:
+        rows.append([k] + [s.get(k) for s in summaries])
+    rows.append(['fault_events'] + [len(s.get('fault_events', ())) for s in summaries])
+    rows.append(['recording_complete'] + [s['recording']['complete'] for s in summaries])
+    return rows
+
+
+def write_comparison(out: Path, labels, summaries) -> None:
+    """``comparison.csv`` and ``comparison.md``: one row per key, one column per run."""
+    rows = comparison_rows(labels, summaries)
+    with open(out / 'comparison.csv', 'w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['key'] + list(labels))
+        for row in rows:
+            w.writerow([row[0]] + ['' if v is None else _cell(v) for v in row[1:]])
+
+    def md(v):
+        if v is None:
+            return ''
+        if isinstance(v, float):
+            return f'{v:.6g}'
+        return str(v).replace('|', '\\|')
+    lines = ['| key | ' + ' | '.join(labels) + ' |',
+             '|---|' + '---|' * len(labels)]
+    lines += ['| ' + row[0] + ' | ' + ' | '.join(md(v) for v in row[1:]) + ' |'
+              for row in rows]
+    (out / 'comparison.md').write_text('\n'.join(lines) + '\n')
+
+
+def _labels(paths) -> list:
+    labels, seen = [], collections.Counter()
+    for p in paths:
+        stem = Path(p).stem
+        seen[stem] += 1
+        labels.append(stem if seen[stem] == 1 else f'{stem}_{seen[stem]}')
+    return labels
+
+
+def analyze(paths, out, notes=None) -> list:
+    """Analyse ``paths`` into the folder ``out`` (module docstring); returns the summaries.
+
+    ``notes``: a list that receives one line per recording that was cut short.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    labels = _labels(paths)
+    runs = [Run(p, label) for p, label in zip(paths, labels)]
+    summaries = []
+    for run in runs:
+        if (run.rec.cut_short or run.rec.end.skipped_chunks) and notes is not None:
+            notes.append(run.rec.end.describe(run.path))
+        where = out if len(runs) == 1 else out / run.label
+        where.mkdir(parents=True, exist_ok=True)
+        run.write_csvs(where)
+        s = run.summary()
+        (where / 'summary.json').write_text(json.dumps(_json_safe(s), indent=2) + '\n')
+        summaries.append(s)
+    plot_runs(runs, out)
+    if len(runs) > 1:
+        write_comparison(out, labels, summaries)
+    return summaries
+
+
+def main(args=None) -> int:
+    """Entry point of ``analyze``."""
+    argv = list(sys.argv[1:] if args is None else args)
+    p = _Parser(prog='analyze', description='Plots, CSVs and a summary of recordings.')
+    p.add_argument('files', nargs='+', help='recordings (.mcap)')
+    p.add_argument('--out', help='output folder (created)')
+    p.add_argument('--recover', metavar='FIXED', help='first rewrite a recording cut short '
+                   'into the finalised file FIXED (one input file only)')
+    try:
+        opts = p.parse_args(argv)
+        if opts.out is None and opts.recover is None:
+            raise _BadOption('--out DIR is required (or --recover FIXED)')
+        if opts.recover is not None and len(opts.files) != 1:
+            raise _BadOption('--recover takes exactly one recording')
+    except _BadOption as exc:
+        print(f'analyze: bad option: {exc}', file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
+    files = opts.files
+    try:
+        if opts.recover is not None:
+            end = recover(files[0], opts.recover)
+            print(f'analyze: recovered {end.messages} messages into {opts.recover}',
+                  flush=True)
+            files = [opts.recover]
+            if end.complete is False:
+                print(f'analyze: {end.describe(opts.files[0])}', file=sys.stderr, flush=True)
+        if opts.out is None:
+            return 0
+        notes = []
+        summaries = analyze(files, opts.out, notes)
+    except RecordingError as exc:
+        print(f'analyze: {exc}', file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
+    for note in notes:
+        print(f'analyze: {note}', file=sys.stderr, flush=True)
+    for f, s in zip(files, summaries):
+        print(f"analyze: {Path(f).name}: {s['steps']} steps, {s['sim_time_s']:.3f} s; peak "
+              f"car-body acceleration {s['max_car_body_acceleration_m_s2']:.4f} m/s^2, min "
+              f"gap {s['min_gap_m'] * 1e3:.3f} mm -> {opts.out}", flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
