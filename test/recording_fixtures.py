@@ -67,6 +67,7 @@ def write_fixture(path, n_steps: int = 200, chunk_size: int = 4096, dt_ns: int =
     with open(path, 'wb') as f:
         w = Writer(f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         w.start(profile='ros2', library='test fixture')
+        w.add_metadata('maglev_sim', {'dt': '0.001', 'note': 'fixture'})  # first: kept if cut
         channels = {}
 
         def channel(topic, type_name):
@@ -86,6 +87,5 @@ def write_fixture(path, n_steps: int = 200, chunk_size: int = 4096, dt_ns: int =
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
             w.add_message(channel(topic, type_name), t, data, t)
             written.append((topic, type_name, data, t))
-        w.add_metadata('maglev_sim', {'dt': '0.001', 'note': 'fixture'})
         w.finish()
     return written

@@ -3,7 +3,7 @@
 ::
 
     replay FILE.mcap [--rate R] [--loop] [--topics T ...] [--start S] [--clock]
-                     [--delay D] [--ros-args ...]
+                     [--delay D] [--wait-for-subscribers W] [--ros-args ...]
 
 Each recorded message is published on its recorded topic as the CDR bytes recorded
 (``publish`` of ``bytes`` is rclpy's ``publish_raw``: no conversion to a message object),
@@ -22,7 +22,9 @@ Start and delay
     ``--start S`` skips the first S seconds of the recording (sim time): replay begins with
     the first message whose log time is at least the first log time + S. ``--delay D``
     (default 0.5 s of wall time) waits after the publishers are created, so that
-    subscribers already running have discovered them before the first message.
+    subscribers already running have discovered them before the first message;
+    ``--wait-for-subscribers W`` first waits up to W s until every replayed topic has a
+    matched subscriber (a reliable subscriber matched then receives every message).
 Clock
     Without ``--clock`` a recorded ``/clock`` topic replays like any other topic. With
     ``--clock`` the recorded ``/clock`` is left out and ``/clock``
@@ -107,6 +109,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help='publish /clock from the log times (the recorded /clock is left out)')
     p.add_argument('--delay', type=_seconds, default=0.5, metavar='D',
                    help='wall seconds to wait after creating the publishers (discovery)')
+    p.add_argument('--wait-for-subscribers', type=_seconds, default=0.0, metavar='W',
+                   help='first wait up to W wall seconds until every replayed topic has a '
+                   'matched subscriber')
     return p
 
 
@@ -166,6 +171,23 @@ class Player:
         self.max_lateness = 0.0
         self.first_ns = None
         self.last_ns = None
+        self.play_wall = 0.0  # s of wall time from the first to the last message published
+        self._play_wall0 = 0.0
+
+    def wait_for_subscribers(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s of wall time until every publisher has matched a
+        subscription; True if they all have."""
+        end = time.monotonic() + timeout
+        pubs = list(self.pubs.values())
+        if self._clock_pub is not None:
+            pubs.append(self._clock_pub)
+        while self.node.context.ok():
+            if all(p.get_subscription_count() > 0 for p in pubs):
+                return True
+            if time.monotonic() >= end:
+                return False
+            time.sleep(0.01)
+        return False
 
     def play(self) -> None:
         """Replay once (raises KeyboardInterrupt or ExternalShutdownException on SIGINT)."""
@@ -187,7 +209,7 @@ class Player:
                     continue
                 started = True
                 t_first = msg.log_time_ns
-                wall0 = time.perf_counter()
+                wall0 = self._play_wall0 = time.perf_counter()
                 if self.first_ns is None:
                     self.first_ns = t_first
             if not ok():
@@ -209,6 +231,7 @@ class Player:
             self.pubs[msg.topic].publish(bytes(msg.data))
             self.published += 1
             self.last_ns = t
+            self.play_wall = time.perf_counter() - self._play_wall0
             acked = self._acked.get(msg.topic)
             if acked is not None and not paced:
                 acked[2] += 1
@@ -271,6 +294,8 @@ def main(args=None) -> int:
     try:
         node = rclpy.create_node(NODE_NAME)
         player = Player(node, rec, names, opts.rate, opts.start, opts.clock)
+        if opts.wait_for_subscribers:
+            player.wait_for_subscribers(opts.wait_for_subscribers)
         if opts.delay:
             time.sleep(opts.delay)
         while True:
@@ -290,9 +315,9 @@ def main(args=None) -> int:
                     if player.first_ns is not None and player.last_ns is not None else 0.0)
             how = 'interrupted after' if interrupted else 'published'
             print(f'replay: {how} {player.published} messages on {len(player.pubs)} topics '
-                  f'({span:.6f} s of recording, {player.clocks} clock messages) in '
-                  f'{time.perf_counter() - wall0:.3f} s; max lateness '
-                  f'{player.max_lateness * 1e3:.3f} ms', flush=True)
+                  f'and {player.clocks} clock messages: {span:.6f} s of recording in '
+                  f'{player.play_wall:.6f} s ({time.perf_counter() - wall0:.3f} s in all); '
+                  f'max lateness {player.max_lateness * 1e3:.3f} ms', flush=True)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

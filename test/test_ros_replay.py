@@ -1,0 +1,230 @@
+"""``replay`` as a real process publishing into a real rclpy subscriber (its own context).
+
+The recordings are written with the ``mcap`` writer in rosbag2's form
+(:mod:`recording_fixtures`: reliable ``magnet_states`` and ``car_body/accel``, best-effort
+``clock``), and by a real ``sim`` run with recording on. What arrives is compared with
+the file: order, bytes, and the ``/clock`` replay publishes from the log times.
+"""
+
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from geometry_msgs.msg import AccelStamped  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from recording_fixtures import write_fixture  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from test_ros_sim import _domain_id, _env, _need, BIN, Peer  # noqa: E402
+
+from maglev_sim_ros.ros import messages as m  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+REPLAY = BIN / 'replay'
+DEEP_RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+DEEP_BEST_EFFORT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+@pytest.fixture
+def peer():
+    p = Peer(_domain_id())
+    yield p
+    p.close()
+
+
+def decoded(written, topic, mtype, since_ns=0):
+    """The recorded messages of ``topic`` as objects (compared by value: CDR padding bytes
+    are not defined, so a re-serialized message need not equal the recorded bytes)."""
+    return [deserialize_message(d, mtype) for t, _, d, ts in written
+            if t == topic and ts >= since_ns]
+
+
+def replay(peer, *args):
+    _need(REPLAY)
+    args = [*args, '--wait-for-subscribers', 30, '--delay', 0.2]
+    p = subprocess.Popen([str(REPLAY), *map(str, args)], env=peer.env,
+                         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    peer.procs.append(p)
+    return p
+
+
+def run_to_end(peer, p, timeout=60):
+    peer.spin_until(lambda: p.poll() is not None, timeout, 'replay to exit')
+    peer.spin_for(0.3)  # what is still in flight
+    out, err = p.communicate()
+    assert p.returncode == 0, out + err
+    return out, err
+
+
+def stamped(received, times):
+    """[(stamp_ns, receive wall time)] of recorded messages with a header."""
+    return [(m.stamp_to_ns(x.header.stamp), t) for x, t in zip(received, times)]
+
+
+def timed(peer, topic, mtype, qos):
+    msgs, times = [], []
+
+    def on(msg):
+        msgs.append(msg)
+        times.append(time.monotonic())
+    peer.node.create_subscription(mtype, topic, on, qos)
+    return msgs, times
+
+
+@pytest.fixture
+def recording(tmp_path):
+    path = tmp_path / 'fixture.mcap'
+    return path, write_fixture(path, n_steps=300)
+
+
+def test_replay_delivers_the_file_in_order_with_its_bytes_and_a_clock(peer, recording):
+    path, written = recording
+    states = peer.record('magnet_states', JointState, DEEP_RELIABLE)
+    accel = peer.record('car_body/accel', AccelStamped, DEEP_RELIABLE)
+    clock = peer.record('clock', Clock, DEEP_BEST_EFFORT)
+    p = replay(peer, path, '--clock')
+    out, err = run_to_end(peer, p)
+    assert err == ''
+    assert states == decoded(written, '/magnet_states', JointState)  # reliable: all, in order
+    assert accel == decoded(written, '/car_body/accel', AccelStamped)
+    # --clock: the recorded /clock is left out; one clock per distinct log time instead
+    log_times = sorted({ts for _, _, _, ts in written})
+    got = [m.stamp_to_ns(c.clock) for c in clock]
+    assert got == sorted(got) and set(got) <= set(log_times)
+    assert len(got) >= 0.9 * len(log_times)  # best effort: a few may drop under load
+    assert 'published 600 messages on 2 topics and 300 clock messages' in out
+
+
+def _slope(pairs):
+    """Wall seconds per sim second, fitted over (stamp_ns, wall time) pairs."""
+    s = np.array([a for a, _ in pairs]) * 1e-9
+    w = np.array([b for _, b in pairs])
+    return np.polyfit(s, w, 1)[0]
+
+
+def _played(out):
+    """(s of recording, s of wall time) from replay's last line."""
+    words = out.strip().splitlines()[-1].split()
+    k = words.index('recording')
+    return float(words[k - 3]), float(words[k + 2])
+
+
+@pytest.mark.parametrize('rate', [0.5, 2.0])
+def test_rate_scales_the_recorded_timing(peer, tmp_path, rate):
+    path = tmp_path / 'long.mcap'
+    write_fixture(path, n_steps=100, dt_ns=10_000_000)  # 1 s of sim time, a step per 10 ms
+    msgs, times = timed(peer, 'magnet_states', JointState, DEEP_RELIABLE)
+    p = replay(peer, path, '--rate', rate, '--topics', 'magnet_states')
+    out, _ = run_to_end(peer, p)
+    assert len(msgs) == 100
+    span, wall = _played(out)
+    assert span == pytest.approx(0.99) and wall == pytest.approx(0.99 / rate, rel=0.2)
+    # as received: wall seconds per recorded (sim) second, fitted over the stamps
+    assert _slope(stamped(msgs, times)) == pytest.approx(1.0 / rate, rel=0.2)
+    # receive times against the recorded stamps: wall s per sim s = 1 / rate
+    assert _slope(stamped(msgs, times)) == pytest.approx(1.0 / rate, rel=0.2)
+
+
+def test_rate_zero_replays_as_fast_as_possible_and_loses_nothing_reliable(peer, tmp_path):
+    path = tmp_path / 'long.mcap'
+    write_fixture(path, n_steps=1000, chunk_size=65536)  # 1000 steps of 1 ms
+    msgs, times = timed(peer, 'magnet_states', JointState, DEEP_RELIABLE)
+    p = replay(peer, path, '--rate', '0', '--topics', '/magnet_states')
+    out, _ = run_to_end(peer, p)
+    # none lost, although the subscriber here takes ~0.5 ms a message: replay waits for its
+    # acknowledgements whenever the keep-last 10 history is full
+    assert [m.stamp_to_ns(x.header.stamp) for x in msgs] == [k * 1_000_000
+                                                             for k in range(1000)]
+    slow = tmp_path / 'slow.mcap'
+    write_fixture(slow, n_steps=100, dt_ns=10_000_000)  # 1 s of sim time, a step per 10 ms
+    p = replay(peer, slow, '--rate', 'inf', '--topics', '/magnet_states')
+    out, _ = run_to_end(peer, p)
+    span, wall = _played(out)
+    assert span == pytest.approx(0.99) and wall < 0.25 * span  # not paced
+
+
+def test_topics_filter_and_start_skip(peer, recording):
+    path, written = recording
+    states = peer.record('magnet_states', JointState, DEEP_RELIABLE)
+    accel = peer.record('car_body/accel', AccelStamped, DEEP_RELIABLE)
+    clock = peer.record('clock', Clock, DEEP_BEST_EFFORT)
+    p = replay(peer, path, '--topics', 'car_body/accel', '--start', '0.1')
+    run_to_end(peer, p)
+    assert states == [] and clock == []
+    stamps = [m.stamp_to_ns(x.header.stamp) for x in accel]
+    assert stamps == [k * 1_000_000 for k in range(100, 300)]
+    assert accel == decoded(written, '/car_body/accel', AccelStamped, 100_000_000)
+
+
+def test_without_clock_the_recorded_clock_replays_as_recorded(peer, recording):
+    path, written = recording
+    clock = peer.record('clock', Clock, DEEP_BEST_EFFORT)
+    p = replay(peer, path, '--topics', '/clock')
+    out, _ = run_to_end(peer, p)
+    want = decoded(written, '/clock', Clock)
+    assert len(clock) >= 0.9 * len(want) and all(c in want for c in clock)
+    assert '0 clock messages' in out
+
+
+def test_a_cut_file_replays_what_it_holds_and_says_where_it_ends(peer, recording):
+    path, written = recording
+    data = path.read_bytes()
+    short = path.with_name('short.mcap')
+    short.write_bytes(data[:len(data) // 2])
+    from maglev_sim_ros.recording.reader import open_recording
+    readable = [x for x in open_recording(short).messages(['/magnet_states'])]
+    assert 0 < len(readable) < 300
+    states = peer.record('magnet_states', JointState, DEEP_RELIABLE)
+    p = replay(peer, short, '--rate', '0', '--topics', 'magnet_states')
+    out, err = run_to_end(peer, p)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('replay: short.mcap: cut short'), err
+    assert states == [deserialize_message(x.data, JointState) for x in readable]
+
+
+def test_sigint_ends_a_looping_replay_cleanly(peer, recording):
+    path, _ = recording
+    states = peer.record('magnet_states', JointState, DEEP_RELIABLE)
+    p = replay(peer, path, '--loop', '--topics', 'magnet_states')
+    peer.spin_until(lambda: len(states) > 350, 60, 'the second loop')  # it did loop
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=10)
+    assert time.monotonic() - t0 < 3.0
+    assert p.returncode == 0, out + err
+    assert 'Traceback' not in err and 'interrupted after' in out
+
+
+def _bad(tmp_path, *args):
+    _need(REPLAY)
+    proc = subprocess.run([str(REPLAY), *map(str, args)], env=_env(_domain_id()),
+                          capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert len(lines) == 1 and lines[0].startswith('replay: '), proc.stderr
+    return lines[0]
+
+
+def test_bad_input_is_one_line_on_stderr_and_exit_2(tmp_path, recording):
+    path, _ = recording
+    assert 'no such file' in _bad(tmp_path, tmp_path / 'missing.mcap')
+    text = tmp_path / 'notes.mcap'
+    text.write_text('not a recording\n')
+    assert 'not an MCAP file' in _bad(tmp_path, text)
+    odd = tmp_path / 'odd.mcap'
+    write_fixture(odd, n_steps=2, extra=[('/odd', 'no_such_pkg/msg/Thing', b'\0\1\0\0', 5)])
+    assert "unknown message type 'no_such_pkg/msg/Thing'" in _bad(tmp_path, odd)
+    for args, words in [(['--rate', '-1'], '--rate'), (['--rate', 'fast'], '--rate'),
+                        (['--start', 'nan'], '--start'), (['--bogus'], 'unrecognized'),
+                        (['--topics', 'nope'], '/nope not in'),
+                        (['--start', '5'], 'past the end')]:
+        assert words in _bad(tmp_path, path, *args), args
+    assert 'bad option' in _bad(tmp_path)  # no file at all
