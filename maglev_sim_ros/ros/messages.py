@@ -21,7 +21,7 @@ import math
 import struct
 
 import numpy as np
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -68,6 +68,32 @@ def ns_to_stamp(ns: int, stamp: Time | None = None) -> Time:
     stamp = Time() if stamp is None else stamp
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
     return stamp
+
+
+def serialize_exact(msg) -> bytes:
+    """``serialize_message(msg)`` cut to the end of its last field.
+
+    rmw_fastrtps_cpp (Jazzy) sizes the serialized message by its estimate, which counts the
+    alignment of element types even for empty sequences: a ``JointState`` with empty
+    ``velocity`` and ``effort`` comes out 8 bytes longer than its CDR, and those bytes are
+    whatever the buffer held. DDS readers ignore them; strict CDR readers (rosbags) refuse
+    the message. The shortest prefix that deserializes to an equal message is the CDR.
+    """
+    data = serialize_message(msg)
+    lo, hi = 4, len(data)  # the 4-byte encapsulation header is always there
+
+    def complete(n):
+        try:
+            return deserialize_message(data[:n], type(msg)) == msg
+        except Exception:  # rclpy raises RMWError for a short buffer
+            return False
+    while lo < hi:  # shortest n with complete(n); longer prefixes are complete too
+        mid = (lo + hi) // 2
+        if complete(mid):
+            hi = mid
+        else:
+            lo = mid + 1
+    return data[:hi]
 
 
 def _doubles(values) -> array:
@@ -197,7 +223,7 @@ class SerializedStepMessages:
         self._stamp_at = {}  # key -> byte offset of its stamp
 
         def template(key, msg):
-            buf = bytearray(serialize_message(msg))
+            buf = bytearray(serialize_exact(msg))
             at = buf.find(stamp_bytes)
             if at < 0 or buf.find(stamp_bytes, at + 1) >= 0:
                 raise RuntimeError(f'{key}: stamp not found once in the serialized template')

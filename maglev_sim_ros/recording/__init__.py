@@ -1,0 +1,7 @@
+"""Recording runs to MCAP files in the form rosbag2's MCAP storage writes (ROS 2 Jazzy).
+
+:mod:`.schemas` builds what rosbag2 stores beside the messages (the ``ros2msg`` schema text of
+a message type, the ``offered_qos_profiles`` YAML, the type hash) from the installed interface
+files; :mod:`.recorder` writes the file. Neither imports rclpy: tests and tools record
+without a node, and the ``sim`` node hands the recorder the CDR bytes it publishes.
+"""

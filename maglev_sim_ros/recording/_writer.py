@@ -1,0 +1,199 @@
+"""The writer process of :class:`.recorder.Recorder`: frames on stdin, an MCAP file out.
+
+``python -m maglev_sim_ros.recording._writer FD`` writes to the open file descriptor FD.
+Its input is a stream of frames (:data:`.recorder.FRAME` headers, each followed by its
+payload): the settings first, then channels, metadata records and messages. Its output is
+status lines on stdout: ``error <reason>`` once if writing fails, and ``done <json>`` at
+the end with the messages per topic that the file holds.
+
+It ignores SIGINT and SIGTERM (it runs in its own session anyway): it ends when its input
+ends, which is also what happens when the recording process dies, and then finishes the
+file. See the recorder's docstring for the flush policy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import sys
+
+from mcap.writer import CompressionType, Writer
+
+from .recorder import CHANNEL, FLUSH, FRAME, MESSAGE, METADATA, START
+
+_COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE}
+
+
+class _File:
+    """The stream the ``mcap`` writer writes to: buffered here, written out with
+    ``os.write`` at :meth:`flush`, so that the offset of the last complete write-out is
+    known, and a failed one can be cut back to it."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        self.buf = bytearray()
+        self.on_disk = 0  # bytes written out so far
+
+    def write(self, data) -> int:
+        self.buf += data
+        return len(data)
+
+    def tell(self) -> int:
+        return self.on_disk + len(self.buf)
+
+    def flush(self) -> None:
+        buf = self.buf
+        while buf:
+            n = os.write(self.fd, buf)
+            self.on_disk += n
+            del buf[:n]
+
+
+class _Session:
+    def __init__(self, fd: int):
+        self.file = _File(fd)
+        self.writer = None
+        self.settings = {}
+        self.schemas = {}  # schema name -> id
+        self.channels = {}  # recorder's channel id -> (mcap channel id, topic)
+        self.in_file = {}  # topic -> messages in the file (written out)
+        self.pending = {}  # topic -> messages added since the last write-out
+        self.good = 0  # file offset after the last complete write-out
+        self.flushed_stamp = None
+        self.last_stamp = None
+        self.failed = ''
+
+    # -- input
+    def handle(self, kind: bytes, cid: int, t1: int, t2: int, payload) -> None:
+        if kind == MESSAGE:
+            mcap_id, topic = self.channels[cid]
+            self.writer.add_message(mcap_id, t1, bytes(payload), t2)
+            self.pending[topic] = self.pending.get(topic, 0) + 1
+            self.last_stamp = t1
+            if self.flushed_stamp is None:
+                self.flushed_stamp = t1
+            if self.file.buf or t1 - self.flushed_stamp >= self.settings['flush_period_ns']:
+                self.write_out()  # mcap ended a chunk (chunk_size), or it is time to
+        elif kind == CHANNEL:
+            c = json.loads(bytes(payload))
+            sid = self.schemas.get(c['schema_name'])
+            if sid is None:
+                sid = self.writer.register_schema(c['schema_name'], c['schema_encoding'],
+                                                  c['schema'].encode())
+                self.schemas[c['schema_name']] = sid
+            mcap_id = self.writer.register_channel(c['topic'], c['message_encoding'], sid,
+                                                   c['metadata'])
+            self.channels[cid] = (mcap_id, c['topic'])
+            self.in_file.setdefault(c['topic'], 0)
+        elif kind == METADATA:
+            d = json.loads(bytes(payload))
+            self.writer.add_metadata(d['name'], d['data'])
+            self.write_out()
+        elif kind == FLUSH:
+            self.write_out()
+        elif kind == START:
+            self.settings = s = json.loads(bytes(payload))
+            self.writer = Writer(self.file, chunk_size=s['chunk_size'],
+                                 compression=_COMPRESSION[s['compression']])
+            self.writer.start(s['profile'], s['library'])
+            self.write_out()
+
+    # -- output
+    def write_out(self) -> None:
+        """End the chunk in progress and write everything buffered to the file."""
+        self.writer.flush()  # ends the chunk, then calls _File.flush
+        self.good = self.file.on_disk
+        for topic, n in self.pending.items():
+            self.in_file[topic] = self.in_file.get(topic, 0) + n
+        self.pending = {}
+        self.flushed_stamp = self.last_stamp
+
+    def fail(self, exc: BaseException) -> None:
+        if self.failed:
+            return
+        try:
+            os.ftruncate(self.file.fd, self.good)  # cut a partly written record away
+        except OSError:
+            pass
+        n = sum(self.in_file.values())
+        at = '' if self.flushed_stamp is None else f' up to {self.flushed_stamp * 1e-9:.3f} s'
+        what = getattr(exc, 'strerror', None) or str(exc) or type(exc).__name__
+        code = f'[Errno {exc.errno}] ' if getattr(exc, 'errno', None) else ''
+        self.failed = (f'write error: {code}{what}; the file keeps {n} messages{at} '
+                       f'({self.good} bytes)')
+        print(f'error {self.failed}', flush=True)
+
+    def finish(self) -> None:
+        self.writer.finish()
+        self.file.flush()
+        for topic, n in self.pending.items():
+            self.in_file[topic] = self.in_file.get(topic, 0) + n
+        self.pending = {}
+
+
+def _frames(fd: int, session: _Session, idle: float):
+    """Read frames from ``fd`` until it ends; between bursts, after ``idle`` s without
+    input, write out what is buffered."""
+    buf = bytearray()
+    head = FRAME.size
+    poller = select.poll()
+    poller.register(fd, select.POLLIN | select.POLLHUP)
+    while True:
+        if session.writer is not None and session.pending and not session.failed:
+            if not poller.poll(idle * 1e3):
+                try:
+                    session.write_out()
+                except Exception as exc:
+                    session.fail(exc)
+                continue
+        chunk = os.read(fd, 1 << 20)
+        if not chunk:
+            return
+        buf += chunk
+        at = 0
+        while len(buf) - at >= head:
+            kind, cid, t1, t2, size = FRAME.unpack_from(buf, at)
+            if len(buf) - at - head < size:
+                break
+            if not session.failed:
+                payload = memoryview(buf)[at + head:at + head + size]
+                try:
+                    session.handle(kind, cid, t1, t2, payload)
+                except Exception as exc:
+                    session.fail(exc)
+                finally:
+                    payload.release()
+            at += head + size
+        del buf[:at]
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    if hasattr(signal, 'SIGXFSZ'):  # over a file size limit: EFBIG, not death
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    session = _Session(int(argv[0]))
+    idle = 0.25
+    try:
+        _frames(sys.stdin.fileno(), session, idle)
+    except Exception as exc:  # a broken stream: keep what was written
+        session.fail(exc)
+    if session.writer is not None and not session.failed:
+        try:
+            session.finish()
+        except Exception as exc:
+            session.fail(exc)
+    try:
+        os.close(session.file.fd)
+    except OSError:
+        pass
+    print('done ' + json.dumps(session.in_file), flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
