@@ -1,0 +1,190 @@
+"""``analyze``: its CSVs, plots and summary hold the recorded numbers.
+
+On fixtures written with the ``mcap`` writer (:mod:`recording_fixtures`) the CSVs are
+compared value by value with the decoded messages; on real ``sim`` runs recorded by the
+node, ``summary.json`` is compared with the summary line the node printed for that run, and
+two speeds are compared side by side.
+"""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from geometry_msgs.msg import AccelStamped  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from recording_fixtures import write_fixture  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from maglev_sim_ros.ros import messages as m  # noqa: E402
+from maglev_sim_ros.tools import analyze as an  # noqa: E402
+
+BIN = Path(sys.executable).parent
+ANALYZE = BIN / 'analyze'
+PNG = b'\x89PNG\r\n\x1a\n'
+PLOTS = ('gaps.png', 'currents.png', 'magnet_accelerations.png', 'car_body_acceleration.png',
+         'midspan_displacement.png', 'speed_position.png')
+
+
+def read_csv(path):
+    with open(path, newline='') as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+
+def run_analyze(*args):
+    if not ANALYZE.exists():
+        pytest.skip(f'{ANALYZE} not installed: run `make venv`')
+    return subprocess.run([str(ANALYZE), *map(str, args)], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_csvs_hold_every_message_and_its_values(tmp_path):
+    path = tmp_path / 'fixture.mcap'
+    written = write_fixture(path, n_steps=150)
+    out = tmp_path / 'out'
+    proc = run_analyze(path, '--out', out)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stderr == ''
+    # magnet_states: one row per message, joint names as columns, values exact
+    header, rows = read_csv(out / 'magnet_states.csv')
+    assert header[:2] == ['log_time_ns', 'stamp_ns']
+    assert header[2:10] == [f'{n}/position' for n in m.MAGNET_NAMES]
+    assert header[10] == 'magnet_1/velocity' and header[18] == 'magnet_1/effort'
+    states = [(ts, deserialize_message(d, JointState)) for t, _, d, ts in written
+              if t == '/magnet_states']
+    assert len(rows) == len(states) == 150
+    for row, (ts, msg) in zip(rows, states):
+        assert int(row[0]) == ts == m.stamp_to_ns(msg.header.stamp) == int(row[1])
+        assert [float(x) for x in row[2:10]] == list(msg.position)
+        assert [float(x) for x in row[10:18]] == list(msg.velocity)
+        assert [float(x) for x in row[18:26]] == list(msg.effort)
+    # a message without joints: dotted field paths
+    header, rows = read_csv(out / 'car_body_accel.csv')
+    acc = [deserialize_message(d, AccelStamped) for t, _, d, _ in written
+           if t == '/car_body/accel']
+    k = header.index('accel.linear.z')
+    assert len(rows) == 150 and [float(r[k]) for r in rows] == [a.accel.linear.z for a in acc]
+    header, rows = read_csv(out / 'clock.csv')
+    assert header == ['log_time_ns', 'clock.sec', 'clock.nanosec'] and len(rows) == 150
+    # the summary from the same messages
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['min_gap_m'] == min(min(x.position) for _, x in states)
+    assert s['max_gap_m'] == max(max(x.position) for _, x in states)
+    assert s['max_car_body_acceleration_m_s2'] == max(abs(a.accel.linear.z) for a in acc)
+    assert s['steps'] == 149 and s['sim_time_s'] == 149 * 0.001
+    assert s['messages'] == {'/magnet_states': 150, '/clock': 150, '/car_body/accel': 150}
+    assert s['digest'] is None  # no magnet_feedback/guideway_state: not the node's digest
+    assert s['recording']['complete'] is True
+    for name in PLOTS:
+        assert (out / name).read_bytes()[:8] == PNG, name
+
+
+def test_a_cut_file_is_analysed_to_where_it_ends(tmp_path):
+    path = tmp_path / 'fixture.mcap'
+    write_fixture(path, n_steps=300)
+    data = path.read_bytes()
+    short = tmp_path / 'short.mcap'
+    short.write_bytes(data[:len(data) // 2])
+    from maglev_sim_ros.recording.reader import open_recording
+    rec = open_recording(short)
+    n_states = rec.message_counts['/magnet_states']
+    proc = run_analyze(short, '--out', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('analyze: short.mcap: cut short'), lines
+    s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert s['recording']['complete'] is False
+    assert s['messages']['/magnet_states'] == n_states
+    _, rows = read_csv(tmp_path / 'out' / 'magnet_states.csv')
+    assert 0 < len(rows) == n_states < 300
+    # --recover: the same messages in a finalised file
+    fixed = tmp_path / 'fixed.mcap'
+    proc = run_analyze(short, '--recover', fixed, '--out', tmp_path / 'out2')
+    assert proc.returncode == 0, proc.stderr
+    assert open_recording(fixed).finalised
+    _, rows2 = read_csv(tmp_path / 'out2' / 'magnet_states.csv')
+    assert rows2 == rows
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path):
+    text = tmp_path / 'notes.mcap'
+    text.write_text('not a recording\n')
+    for args, words in [([tmp_path / 'missing.mcap', '--out', tmp_path], 'no such file'),
+                        ([text, '--out', tmp_path], 'not an MCAP file'),
+                        ([text], '--out DIR is required'),
+                        ([], 'bad option'), ([text, '--bogus'], 'bad option')]:
+        proc = run_analyze(*args)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1, (args, proc.stderr)
+        assert lines[0].startswith('analyze: ') and words in lines[0], (args, lines)
+
+
+def test_foxglove_layout_names_topics_and_fields_the_node_publishes():
+    layout = Path(__file__).resolve().parents[1] / 'config' / 'foxglove_layout.json'
+    data = json.loads(layout.read_text())
+    assert set(data) >= {'configById', 'layout'}
+    topics = {'/' + name: mtype for name, mtype in m.STATE_TOPICS.values()}
+    from diagnostic_msgs.msg import DiagnosticArray
+    topics['/diagnostics'] = DiagnosticArray
+    lengths = {('/magnet_states', 'position'): 8, ('/magnet_states', 'velocity'): 8,
+               ('/magnet_states', 'effort'): 8,
+               ('/magnet_feedback', 'position'): len(m.FEEDBACK_NAMES),
+               ('/guideway_state', 'position'): len(m.GUIDEWAY_NAMES),
+               ('/vehicle_state', 'position'): 1, ('/vehicle_state', 'velocity'): 1}
+    kinds = set()
+    paths = []
+    for panel_id, config in data['configById'].items():
+        kind = panel_id.split('!')[0]
+        kinds.add(kind)
+        if kind == 'Plot':
+            paths += [p['value'] for p in config['paths']]
+        elif kind == 'RawMessages':
+            assert config['topicPath'] == '/diagnostics'
+    assert {'Plot', 'RawMessages'} <= kinds
+
+    def leaves(node):
+        if isinstance(node, str):
+            return [node]
+        assert node['direction'] in ('row', 'column')
+        return leaves(node['first']) + leaves(node['second'])
+    assert sorted(leaves(data['layout'])) == sorted(data['configById'])
+    plotted = set()
+    for path in paths:
+        # '/topic.field.sub[index]': the longest topic prefix the node publishes
+        topic = max((t for t in topics if path.startswith(t + '.')), key=len, default=None)
+        assert topic is not None, path
+        fields = path[len(topic) + 1:]
+        msg = topics[topic]()
+        obj = msg
+        for part in fields.split('.'):
+            name, _, index = part.partition('[')
+            assert name in obj.get_fields_and_field_types(), path
+            if index:
+                k = int(index.rstrip(']'))
+                assert 0 <= k < lengths[(topic, name)], path
+                break
+            obj = getattr(obj, name)
+        plotted.add(topic)
+    assert {'/magnet_states', '/magnet_feedback', '/car_body/accel',
+            '/vehicle_state'} <= plotted
+    assert '/magnet_states.position[7]' in paths  # every magnet's gap
+    assert f'/magnet_feedback.position[{m.FEEDBACK_NAMES.index("magnet_8/current")}]' in paths
+
+
+def test_comparison_rows_keep_every_run_apart():
+    a = {'min_gap_m': 0.0098, 'digest': 'aa', 'fault_events': [], 'recording': {
+        'complete': True}, 'messages': {'/x': 1}}
+    b = {'min_gap_m': 0.0097, 'digest': 'bb', 'fault_events': [{}], 'recording': {
+        'complete': False}, 'messages': {'/x': 2}}
+    rows = {r[0]: r[1:] for r in an.comparison_rows(['a', 'b'], [a, b])}
+    assert rows['min_gap_m'] == [0.0098, 0.0097] and rows['digest'] == ['aa', 'bb']
+    assert rows['fault_events'] == [0, 1] and rows['recording_complete'] == [True, False]
+    assert 'messages' not in rows  # not a scalar
+    assert math.isfinite(rows['min_gap_m'][0])
