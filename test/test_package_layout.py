@@ -191,7 +191,8 @@ def test_colcon_build_installs_an_ament_python_package(tmp_path):
     assert 'usage' in proc.stdout.lower()
 
     # The ROS executables: installed where `ros2 run maglev_sim_ros sim` looks, and they start.
-    for name in ('sim', 'gap_controller'):
+    assert (share / 'config' / 'foxglove_layout.json').is_file()
+    for name in ('sim', 'gap_controller', 'replay', 'analyze'):
         exe = prefix / 'lib' / PKG / name
         assert exe.is_file() and os.access(exe, os.X_OK), name
     ros_env = dict(run_env)
