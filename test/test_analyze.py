@@ -188,3 +188,125 @@ def test_comparison_rows_keep_every_run_apart():
     assert rows['fault_events'] == [0, 1] and rows['recording_complete'] == [True, False]
     assert 'messages' not in rows  # not a scalar
     assert math.isfinite(rows['min_gap_m'][0])
+
+
+# ---------------------------------------------------------------------------- real runs
+SIM = BIN / 'sim'
+#: what the node prints that the recording does not hold (realtime's lateness statistics)
+NOT_RECORDED = {'p99_lateness_ms', 'drift_ms'}
+#: carried by the diagnostics with 6 significant digits
+SIX_DIGITS = {'max_lateness_ms', 'max_command_wait_ms'}
+
+
+def record_sim(path, **params):
+    """Run ``sim`` with recording to ``path``; return the summary it printed."""
+    from test_ros_sim import _domain_id, _env, summary_of
+    if not SIM.exists():
+        pytest.skip(f'{SIM} not installed: run `make venv`')
+    args = [str(SIM), '--ros-args', '-p', f'record:={path}']
+    for k, v in params.items():
+        args += ['-p', f'{k}:={v}']
+    proc = subprocess.run(args, env=_env(_domain_id()), capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return summary_of(proc.stdout)
+
+
+def assert_summary_equal(node, s):
+    why = json.dumps({'node': node, 'analyze': s})
+    for key, value in node.items():
+        if key in NOT_RECORDED:
+            continue
+        assert key in s, (key, why)
+        if key in SIX_DIGITS:
+            assert s[key] == pytest.approx(value, rel=1e-5, abs=1e-9), (key, why)
+        else:
+            assert s[key] == value, (key, why)
+
+
+@pytest.mark.ros
+def test_summary_json_equals_the_summary_the_node_printed(tmp_path):
+    path = tmp_path / 'run.mcap'
+    node = record_sim(path, mode='fast', duration=0.5, diagnostics_period=0.1)
+    out = tmp_path / 'out'
+    proc = run_analyze(path, '--out', out)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['state_every_step'] is True and s['recording']['complete'] is True
+    # every key of the printed summary, the digest of every per-magnet output included
+    assert_summary_equal(node, s)
+    assert node['steps'] == 500 and s['digest'] == node['digest']
+    # the CSVs: a row per recorded message, joint names as columns, the file's values
+    from maglev_sim_ros.recording.reader import open_recording
+    rec = open_recording(path)
+    for topic, n in rec.message_counts.items():
+        _, rows = read_csv(out / an.csv_name(topic))
+        assert len(rows) == n == s['messages'][topic], topic
+    assert s['messages']['/magnet_states'] == 501  # the initial state and 500 steps
+    header, rows = read_csv(out / 'magnet_feedback.csv')
+    assert header[2:] == list(m.FEEDBACK_NAMES)
+    last = deserialize_message(list(rec.messages(['/magnet_feedback']))[-1].data, JointState)
+    assert [float(x) for x in rows[-1][2:]] == list(last.position)
+    k = header.index('magnet_1/current')
+    assert header[k + 7] == 'magnet_8/current'
+    assert s['max_current_a'] == max(float(r[j]) for r in rows for j in range(k, k + 8))
+    header, rows = read_csv(out / 'guideway_state.csv')
+    mid = [float(r[header.index('midspan_displacement')]) for r in rows]
+    assert s['max_midspan_displacement_m'] == max(abs(x) for x in mid) > 0.0
+    header, rows = read_csv(out / 'diagnostics.csv')
+    assert rows[-1][header.index('wall_s')] == repr(node['wall_s'])
+    for name in PLOTS:
+        assert (out / name).stat().st_size > 10_000, name
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_two_speeds_side_by_side(tmp_path):
+    runs = {}
+    for kmh in (300, 350):
+        path = tmp_path / f'v{kmh}.mcap'
+        runs[kmh] = record_sim(path, mode='fast', duration=0.4, speed=kmh / 3.6)
+    out = tmp_path / 'cmp'
+    proc = run_analyze(tmp_path / 'v300.mcap', tmp_path / 'v350.mcap', '--out', out)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    header, rows = read_csv(out / 'comparison.csv')
+    assert header == ['key', 'v300', 'v350']
+    table = {r[0]: r[1:] for r in rows}
+    for kmh, col in ((300, 0), (350, 1)):
+        node = runs[kmh]
+        s = json.loads((out / f'v{kmh}' / 'summary.json').read_text())
+        assert_summary_equal(node, s)
+        assert float(table['min_gap_m'][col]) == node['min_gap_m']
+        assert float(table['max_car_body_acceleration_m_s2'][col]) == \
+            node['max_car_body_acceleration_m_s2']
+        assert table['digest'][col] == node['digest']
+    # the faster run is another run: its numbers differ
+    assert table['digest'][0] != table['digest'][1]
+    assert table['max_car_body_acceleration_m_s2'][0] != table['max_car_body_acceleration_m_s2'][1]
+    assert table['min_gap_m'][0] != table['min_gap_m'][1]
+    md = (out / 'comparison.md').read_text().splitlines()
+    assert md[0] == '| key | v300 | v350 |'
+    assert any(line.startswith('| min_gap_m | ') for line in md)
+    for name in PLOTS:  # overlaid: one figure per quantity, not per run
+        assert (out / name).read_bytes()[:8] == PNG
+
+
+@pytest.mark.ros
+def test_a_real_recording_cut_short_is_analysed_to_its_last_chunk(tmp_path):
+    path = tmp_path / 'run.mcap'
+    record_sim(path, mode='fast', duration=1.2)
+    data = path.read_bytes()
+    short = tmp_path / 'cut.mcap'
+    short.write_bytes(data[:int(len(data) * 0.6)])
+    from maglev_sim_ros.recording.reader import open_recording
+    full = open_recording(path)
+    rec = open_recording(short)
+    assert rec.cut_short and 0 < rec.end.messages < full.end.messages
+    proc = run_analyze(short, '--out', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'cut short' in lines[0] and 'the last at log time' in lines[0]
+    s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert s['recording']['complete'] is False
+    assert s['recording']['last_log_time_s'] == rec.end.last_log_time_ns * 1e-9
+    assert s['messages'] == rec.message_counts

@@ -218,3 +218,34 @@ def test_recover_rewrites_a_cut_file_into_a_finalised_one(fixture_file, tmp_path
     with pytest.raises(RecordingError, match='not the one it reads'):
         recover(short, short, overwrite=True)
     assert Path(fixed).stat().st_size > 0
+
+
+def test_what_the_recorder_writes_reads_back_with_its_qos(tmp_path):
+    from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+    from rclpy.serialization import serialize_message
+    from recording_fixtures import step_messages
+    from maglev_sim_ros.recording.recorder import Recorder
+    path = tmp_path / 'rec.mcap'
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    written = []
+    rec = Recorder(path, metadata={'dt': 0.001, 'scenario': {'name': 'fixture'}})
+    rec.add_channel('/magnet_states', 'sensor_msgs/msg/JointState', [qos_profile_sensor_data])
+    rec.add_channel('/car_body/accel', 'geometry_msgs/msg/AccelStamped', [reliable])
+    for k in range(50):
+        for topic, type_name, msg in step_messages(k):
+            if topic != '/clock':
+                data = serialize_message(msg)
+                rec.write(topic, type_name, data, k * 1_000_000)
+                written.append((topic, type_name, data, k * 1_000_000))
+    assert rec.close() == 'ok'
+    got = open_recording(path)
+    assert got.finalised and got.profile == 'ros2'
+    assert _tuples(got) == _expected(written)
+    assert got.topics['/magnet_states'].qos == QosProfile('keep_last', 5, 'best_effort',
+                                                          'volatile')
+    assert got.topics['/car_body/accel'].qos == QosProfile('keep_last', 10, 'reliable',
+                                                           'volatile')
+    assert got.topics['/magnet_states'].schema_encoding == 'ros2msg'
+    assert got.topics['/magnet_states'].schema_text.startswith('# This is a message')
+    meta = got.metadata['maglev_sim_ros']
+    assert meta['dt'] == '0.001' and '"fixture"' in meta['scenario']

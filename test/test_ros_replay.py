@@ -228,3 +228,27 @@ def test_bad_input_is_one_line_on_stderr_and_exit_2(tmp_path, recording):
                         (['--start', '5'], 'past the end')]:
         assert words in _bad(tmp_path, path, *args), args
     assert 'bad option' in _bad(tmp_path)  # no file at all
+
+
+def test_a_sim_recording_replays_its_values_and_clock(peer, tmp_path):
+    from test_analyze import record_sim
+    from maglev_sim_ros.recording.reader import open_recording
+    path = tmp_path / 'run.mcap'
+    record_sim(path, mode='fast', duration=0.2)
+    rec = open_recording(path)
+    recorded = {m.stamp_to_ns(x.header.stamp): x for _, x in rec.decoded(['/magnet_states'])}
+    clock_times = sorted({r.log_time_ns for r in rec.messages()})
+    assert len(recorded) == 201
+    # the sim offers the state topics best effort (sensor data), so some may drop here
+    states = peer.record('magnet_states', JointState, DEEP_BEST_EFFORT)
+    clock = peer.record('clock', Clock, DEEP_BEST_EFFORT)
+    p = replay(peer, path, '--clock', '--rate', '0.5', '--topics', 'magnet_states')
+    out, err = run_to_end(peer, p)
+    assert err == ''
+    assert len(states) >= 0.9 * len(recorded)
+    stamps = [m.stamp_to_ns(x.header.stamp) for x in states]
+    assert stamps == sorted(stamps)
+    for x in states:  # every message received is the recorded one of its stamp
+        assert x == recorded[m.stamp_to_ns(x.header.stamp)]
+    got = [m.stamp_to_ns(c.clock) for c in clock]
+    assert got == sorted(got) and set(got) <= set(clock_times) and len(got) >= 0.9 * 201
