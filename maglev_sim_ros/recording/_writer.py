@@ -4,7 +4,8 @@
 Its input is a stream of frames (:data:`.recorder.FRAME` headers, each followed by its
 payload): the settings first, then channels, metadata records and messages. Its output is
 status lines on stdout: ``error <reason>`` once if writing fails, and ``done <json>`` at
-the end with the messages per topic that the file holds.
+the end: ``in_file``, the messages per topic that the file holds, and ``cpu_s``, the CPU
+time the writer took (s).
 
 It ignores SIGINT and SIGTERM (it runs in its own session anyway): it ends when its input
 ends, which is also what happens when the recording process dies, and then finishes the
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import select
 import signal
 import sys
@@ -191,7 +193,9 @@ def main(argv=None) -> int:
         os.close(session.file.fd)
     except OSError:
         pass
-    print('done ' + json.dumps(session.in_file), flush=True)
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    print('done ' + json.dumps({'in_file': session.in_file,
+                                'cpu_s': usage.ru_utime + usage.ru_stime}), flush=True)
     return 0
 
 

@@ -117,6 +117,7 @@ class Recorder:
         self._status_buf = b''
         self._writer_error = ''
         self.last_stamp_ns = None
+        self.writer_cpu_s = None  # CPU time of the writer process (s), known after close()
         flags = os.O_WRONLY | os.O_CREAT | getattr(os, 'O_CLOEXEC', 0)
         flags |= os.O_TRUNC if overwrite else os.O_EXCL
         try:
@@ -289,7 +290,9 @@ class Recorder:
             if kind == 'error' and not self._writer_error:
                 self._writer_error = text
             elif kind == 'done':
-                self._written = json.loads(text)
+                done = json.loads(text)
+                self._written = done['in_file']
+                self.writer_cpu_s = float(done['cpu_s'])
 
     def _fail(self, reason: str) -> None:
         if self._status == 'ok':

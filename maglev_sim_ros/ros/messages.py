@@ -87,6 +87,9 @@ def serialize_exact(msg) -> bytes:
             return deserialize_message(data[:n], type(msg)) == msg
         except Exception:  # rclpy raises RMWError for a short buffer
             return False
+    if not complete(hi - 1):  # the common case: nothing to cut, one look
+        return data
+    hi -= 1
     while lo < hi:  # shortest n with complete(n); longer prefixes are complete too
         mid = (lo + hi) // 2
         if complete(mid):

@@ -68,6 +68,18 @@ def _string(name, v):
     return v
 
 
+def _path_or_empty(name, v):
+    if not isinstance(v, str):
+        raise ParameterError(f'{name}: must be a file path or empty, got {v!r}')
+    return v
+
+
+def _boolean(name, v):
+    if not isinstance(v, bool):
+        raise ParameterError(f'{name}: must be true or false, got {v!r}')
+    return v
+
+
 def _current_limits(name, v):
     try:
         vals = [float(x) for x in v]
@@ -139,6 +151,13 @@ SIM_PARAMETERS = (
                   'm', False, _positive),
     ParameterSpec('diagnostics_period', 1.0, 'wall-clock seconds between /diagnostics '
                   'messages', False, _positive),
+    ParameterSpec('record', '', 'MCAP file to record the run to, in the form rosbag2 writes '
+                  '(every published and received message, stamped with sim time); empty = '
+                  'no recording. A write error stops the recording, not the simulation',
+                  True, _path_or_empty),
+    ParameterSpec('record_overwrite', False, 'replace an existing record file; false: an '
+                  'existing file is left alone and sim exits with code 2 at start-up', True,
+                  _boolean),
 )
 
 SPECS = {p.name: p for p in SIM_PARAMETERS}
@@ -174,6 +193,8 @@ class SimSettings:
     on_fault: str
     max_gap: float
     diagnostics_period: float
+    record: str = ''
+    record_overwrite: bool = False
 
     @property
     def dt_ns(self) -> int:
@@ -247,7 +268,8 @@ def settings_from_values(values: dict) -> SimSettings:
         command_timeout=v['command_timeout'], lockstep_timeout=v['lockstep_timeout'],
         on_command_timeout=v['on_command_timeout'],
         current_limits=(i_min, i_max), on_fault=v['on_fault'], max_gap=v['max_gap'],
-        diagnostics_period=v['diagnostics_period'])
+        diagnostics_period=v['diagnostics_period'], record=v['record'],
+        record_overwrite=v['record_overwrite'])
 
 
 def check_runtime_change(name: str, value: Any, settings: SimSettings) -> str | None:

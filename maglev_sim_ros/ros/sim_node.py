@@ -16,6 +16,13 @@ Loop and wait strategy
     (:class:`.fast_wait.SubscriptionWaiter`), and every outgoing message goes through
     :meth:`MaglevSimNode.emit`. Services and parameter changes are served by an ordinary
     executor between steps, at most every ``HOUSEKEEPING_PERIOD`` seconds of wall time.
+
+Recording (parameter ``record``)
+    Every message the node publishes and every message it takes from ``commands`` and
+    ``speed_command`` goes to a :class:`~maglev_sim_ros.recording.recorder.Recorder` as the
+    CDR bytes that are published or were received (the command subscriptions are taken
+    serialized while recording), stamped with the sim time of the step. The recorder
+    writes in another process; the loop pays a copy per message. See docs/ros_interface.md.
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 from diagnostic_msgs.msg import DiagnosticArray
@@ -44,6 +52,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ..core.params import ParameterError
 from ..core.simulation import make_stepper
 from ..core.stepper import GapClosedError, SimulationError, StepInputError
+from ..recording.recorder import package_version, Recorder
 from . import messages as m
 from .fast_wait import SubscriptionWaiter
 from .params import check_runtime_change, SIM_PARAMETERS, settings_from_values
@@ -118,9 +127,8 @@ class MaglevSimNode(Node):
             raise ParameterError(
                 f'max_speed: must be <= {self._speed_limit:g} m/s, the fastest the '
                 f'{st.solver} solver steps at dt = {st.dt:g} s, got {st.max_speed!r}')
-        self.msgs = m.StepMessages()  # message objects: what taps receive
-        self.wire = m.SerializedStepMessages()  # the same, serialized: published without taps
-        self.taps = []  # callables (topic, msg, stamp_ns): where a recorder attaches
+        self.wire = m.SerializedStepMessages()  # the state messages, serialized (CDR)
+        self._raw_in = bool(st.record)  # take commands serialized, to record their bytes
 
         sqos = state_qos(st.mode)
         self._pubs = {}
@@ -134,9 +142,11 @@ class MaglevSimNode(Node):
         self._publish_raw = {k: _raw_publish(p) for k, p in self._pubs.items()}
         self._topic_names['diagnostics'] = self._pubs['diagnostics'].topic_name
         self._sub_cmd = self.create_subscription(
-            Float64MultiArray, 'commands', self._on_command, command_qos(st.mode))
+            Float64MultiArray, 'commands', self._command_in, command_qos(st.mode),
+            raw=self._raw_in)
         self._sub_speed = self.create_subscription(
-            Float64, 'speed_command', self._on_speed_command, RELIABLE)
+            Float64, 'speed_command', self._speed_command_in, RELIABLE, raw=self._raw_in)
+        self._published = {k: 0 for k in self._pubs}
         self.create_service(Trigger, 'reset', self._srv_reset)
         self.create_service(Trigger, 'pause', self._srv_pause)
         self.create_service(Trigger, 'resume', self._srv_resume)
@@ -174,44 +184,99 @@ class MaglevSimNode(Node):
         self._steps_total = 0
         self._executor = None
         self._last_diag = (time.perf_counter(), 0)
+        self._recorder = None
+        self._rec_ids = {}
+        self._rec_status = 'off'
+        if st.record:
+            self._open_recording(values)
         self._start_state()
 
-    # ------------------------------------------------------------------ publishing
-    def emit(self, key: str, msg, stamp_ns: int) -> None:
-        """The one publishing path: every outgoing message goes through here.
+    # ------------------------------------------------------------------ recording
+    def _open_recording(self, values: dict) -> None:
+        """Start the recorder and register every topic with its type and QoS.
 
-        ``msg`` is a message object, or (state topics, no tap attached) its serialized
-        form in a ``bytearray`` (:class:`.messages.SerializedStepMessages`), which goes
-        straight to the publisher's ``publish_raw``.
+        An existing file without ``record_overwrite`` is a start-up error (ParameterError,
+        exit 2); any other failure leaves the recording failed and the simulation running.
         """
-        if msg.__class__ is bytearray:
-            try:
-                self._publish_raw[key](msg)
-            except TypeError:  # a binding that takes bytes only: copy from now on
-                send = self._publish_raw[key]
-                self._publish_raw[key] = lambda data: send(bytes(data))
-                self._publish_raw[key](msg)
-        else:
-            self._pubs[key].publish(msg)
-        for tap in self.taps:
-            tap(self._topic_names[key], msg, stamp_ns)
+        st = self.settings
+        metadata = {
+            'parameters': values, 'scenario': st.scenario.to_dict(),
+            'package_version': package_version(), 'node': self.get_fully_qualified_name(),
+            'time': 'log_time = publish_time = sim time of the step, ns; received messages: '
+                    'the sim time when they were taken'}
+        try:
+            rec = Recorder(st.record, overwrite=st.record_overwrite, metadata=metadata)
+        except FileExistsError:
+            raise ParameterError(f'record: {st.record} exists; set record_overwrite:=true to '
+                                 f'replace it') from None
+        self._recorder = rec
+        for key, pub in self._pubs.items():
+            self._rec_ids[key] = rec.add_channel(pub.topic_name, _type_name(pub.msg_type),
+                                                 [pub.qos_profile])
+        for key, sub in (('commands', self._sub_cmd), ('speed_command', self._sub_speed)):
+            self._rec_ids[key] = rec.add_channel(sub.topic_name, _type_name(sub.msg_type),
+                                                 [sub.qos_profile])
+        self._check_recording()
+
+    def _check_recording(self) -> None:
+        """Take in the recorder's news; log a failure once."""
+        status = self._recorder.poll()
+        if status != self._rec_status:
+            self._rec_status = status
+            if status != 'ok':
+                self.get_logger().error(f'recording {self.settings.record}: {status} '
+                                        f'(the simulation goes on)')
+
+    def close_recording(self) -> None:
+        """Finish the recording file (summary, indexes, statistics); idempotent."""
+        rec = self._recorder
+        if rec is None:
+            return
+        status = rec.close()
+        if status != self._rec_status and status != 'ok':
+            self.get_logger().error(f'recording {self.settings.record}: {status}')
+        self._rec_status = status
+
+    def recording_summary(self) -> dict:
+        """``record`` (path), ``recording`` (off | ok | failed: ...), ``recorded`` (messages
+        per topic: handed to the writer, or after :meth:`close_recording` in the file)."""
+        rec = self._recorder
+        out = collections.OrderedDict(
+            record=self.settings.record, recording=self._rec_status,
+            recorded={} if rec is None else rec.counts)
+        if rec is not None and rec.writer_cpu_s is not None:
+            out['recording_writer_cpu_s'] = rec.writer_cpu_s
+        return out
+
+    # ------------------------------------------------------------------ publishing
+    def emit(self, key: str, data, stamp_ns: int) -> None:
+        """The one publishing path: every outgoing message goes through here, serialized
+        (``bytes``, or a ``bytearray`` of :class:`.messages.SerializedStepMessages`), to
+        the publisher's ``publish_raw``, then, the same bytes, to the recorder."""
+        try:
+            self._publish_raw[key](data)
+        except TypeError:  # a binding that takes bytes only: copy from now on
+            send = self._publish_raw[key]
+            self._publish_raw[key] = lambda b: send(bytes(b))
+            self._publish_raw[key](data)
+        self._published[key] += 1
+        if self._recorder is not None:
+            self._recorder.write_channel(self._rec_ids[key], data, stamp_ns)
 
     def _stamp_ns(self) -> int:
         return self.stepper.n_steps * self.settings.dt_ns
 
     def _publish_state(self, out) -> None:
         stamp_ns = self._stamp_ns()
-        # with no tap attached, the pre-serialized messages (same bytes on the wire, a third
-        # of the cost); a tap gets message objects
-        fill = self.msgs.fill if self.taps else self.wire.fill
-        for key, msg in fill(out, stamp_ns):
-            self.emit(key, msg, stamp_ns)
+        # pre-serialized messages: the same bytes on the wire as message objects would
+        # give, a third of the cost
+        for key, data in self.wire.fill(out, stamp_ns):
+            self.emit(key, data, stamp_ns)
         self._pending_ns = stamp_ns
 
     def _publish_clock(self) -> None:
         stamp_ns = self._stamp_ns()
-        fill = self.msgs.fill_clock if self.taps else self.wire.fill_clock
-        self.emit('clock', fill(stamp_ns), stamp_ns)
+        self.emit('clock', self.wire.fill_clock(stamp_ns), stamp_ns)
         self._pending_ns = stamp_ns
 
     def _publish_diagnostics(self) -> None:
@@ -228,6 +293,8 @@ class MaglevSimNode(Node):
         elif (c['commands_rejected'] or c['command_timeouts'] or c['speed_commands_rejected']
               or c['late_steps'] or c['commands_stale']):
             level, text = 'WARN', 'running; inputs refused or late (see counters)'
+        elif self._rec_status.startswith('failed'):
+            level, text = 'WARN', f'running; recording {self._rec_status}'
         else:
             level, text = 'OK', 'running'
         values = collections.OrderedDict(
@@ -236,13 +303,45 @@ class MaglevSimNode(Node):
             max_lateness_ms=self._max_lateness * 1e3,
             max_command_wait_ms=self._max_command_wait * 1e3, speed=self.stepper.V,
             target_speed=self._target_speed, paused=self._paused, fault=self._fault,
-            recording='attached' if self.taps else 'off')
+            recording=self._rec_status, record=self.settings.record)
         values.update(c)
         stamp_ns = self._stamp_ns()
-        self.emit('diagnostics', m.diagnostics_message(stamp_ns, level, text, values),
-                  stamp_ns)
+        # serialized once: what is published is what is recorded
+        self.emit('diagnostics', m.serialize_exact(
+            m.diagnostics_message(stamp_ns, level, text, values)), stamp_ns)
 
     # ------------------------------------------------------------------ inputs
+    def _command_in(self, msg) -> None:
+        """Every ``commands`` message taken (callback or direct take): while recording it
+        arrives serialized, is recorded at the current sim time, then deserialized."""
+        if self._raw_in:
+            self._recorder.write_channel(self._rec_ids['commands'], msg, self._stamp_ns())
+            try:
+                msg = deserialize_message(msg, Float64MultiArray)
+            except Exception as exc:  # bytes that are not a Float64MultiArray
+                self.counters['commands_received'] += 1
+                self.counters['commands_rejected'] += 1
+                self.get_logger().warning(f'current command refused: not a '
+                                          f'Float64MultiArray ({exc})',
+                                          throttle_duration_sec=LOG_THROTTLE)
+                return
+        self._on_command(msg)
+
+    def _speed_command_in(self, msg) -> None:
+        """Like :meth:`_command_in`, for ``speed_command``."""
+        if self._raw_in:
+            self._recorder.write_channel(self._rec_ids['speed_command'], msg,
+                                         self._stamp_ns())
+            try:
+                msg = deserialize_message(msg, Float64)
+            except Exception as exc:
+                self.counters['speed_commands_received'] += 1
+                self.counters['speed_commands_rejected'] += 1
+                self.get_logger().warning(f'speed command refused: not a Float64 ({exc})',
+                                          throttle_duration_sec=LOG_THROTTLE)
+                return
+        self._on_speed_command(msg)
+
     def _on_command(self, msg) -> None:
         """Check a current command; keep it (realtime/fast) or answer the pending step."""
         st = self.settings
@@ -299,12 +398,12 @@ class MaglevSimNode(Node):
             msg = take(self._sub_cmd)
             if msg is None:
                 break
-            self._on_command(msg)
+            self._command_in(msg)
         while True:
             msg = take(self._sub_speed)
             if msg is None:
                 break
-            self._on_speed_command(msg)
+            self._speed_command_in(msg)
 
     # ------------------------------------------------------------------ services, params
     def _srv_reset(self, request, response):
@@ -509,6 +608,8 @@ class MaglevSimNode(Node):
             self._paused = False
             self._pause_reason = ''
             self._reset()
+        if self._recorder is not None:
+            self._check_recording()
         if now - self._last_diag[0] >= self.settings.diagnostics_period:
             self._publish_diagnostics()
         self._next_housekeeping = now + HOUSEKEEPING_PERIOD
@@ -568,11 +669,11 @@ class MaglevSimNode(Node):
                 continue
             msg = waiter.take(self._sub_cmd)
             if msg is not None:
-                self._on_command(msg)
+                self._command_in(msg)
                 continue
             msg = waiter.take(self._sub_speed)
             if msg is not None:
-                self._on_speed_command(msg)
+                self._speed_command_in(msg)
                 continue
             if now >= deadline:
                 break
@@ -687,11 +788,18 @@ class MaglevSimNode(Node):
             max_command_wait_ms=self._max_command_wait * 1e3, fault=self._fault,
             digest=self._digest.hexdigest()[:16])
         out.update(self.counters)
+        out['published'] = {self._topic_names[k]: n for k, n in self._published.items()}
+        out.update(self.recording_summary())
         if self._lateness:
             lat = np.asarray(self._lateness)
             out['p99_lateness_ms'] = float(np.percentile(lat, 99) * 1e3)
             out['drift_ms'] = float(lat[-1] * 1e3)
         return out
+
+
+def _type_name(msg_type) -> str:
+    """``sensor_msgs/msg/JointState`` of a message class."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
 def _raw_publish(pub):
@@ -743,14 +851,22 @@ def main(args=None) -> int:
             node.run()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        # rclpy's handlers (SIGINT and SIGTERM) shut the context down and the loop ends
+        # here: the recording is finished before the summary counts it
+        node.close_recording()
         summary = node.summary()
         print(f"{NODE_NAME}: {summary['mode']}, {summary['sim_time_s']:.3f} s simulated at "
               f"real-time factor {summary['real_time_factor']:.2f}; peak car-body "
               f"acceleration {summary['max_car_body_acceleration_m_s2']:.4f} m/s^2, "
               f"min gap {summary['min_gap_m'] * 1e3:.3f} mm", flush=True)
+        if summary['record']:
+            n = sum(summary['recorded'].values())
+            print(f"{NODE_NAME}: recording {summary['recording']}: {n} messages in "
+                  f"{summary['record']}", flush=True)
         print(f'{NODE_NAME}: summary {json.dumps(summary)}', flush=True)
     finally:
         if node is not None:
+            node.close_recording()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

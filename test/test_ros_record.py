@@ -1,0 +1,344 @@
+"""Recording from the real ``sim`` over Fast DDS, read back by two independent readers.
+
+The ``sim`` executable records (parameter ``record``) while a real rclpy node on the same
+private domain subscribes to what it publishes and sends it commands; the file is then
+read with the ``mcap`` reader plus rclpy's deserialisation and with ``rosbags``'
+``AnyReader``, which builds its types from the schema texts in the file alone. The form
+rosbag2 writes is checked in test_recording.py against rosbag2's own tests and test bag.
+"""
+
+import json
+import os
+from pathlib import Path
+import resource
+import signal
+import subprocess
+import time
+
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import AccelStamped  # noqa: E402
+from mcap.exceptions import EndOfFile  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap.records import Channel, Message, Schema  # noqa: E402
+from mcap.stream_reader import StreamReader  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
+
+from maglev_sim_ros.recording import schemas  # noqa: E402
+from maglev_sim_ros.ros import messages as m  # noqa: E402
+from maglev_sim_ros.ros.sim_node import COMMAND_BEST_EFFORT, RELIABLE  # noqa: E402
+from test_ros_sim import _domain_id, GAP_CONTROLLER, Peer, SIM, summary_of  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+TYPES = {'/magnet_states': JointState, '/magnet_feedback': JointState, '/clock': Clock,
+         '/car_body/accel': AccelStamped, '/guideway_state': JointState,
+         '/vehicle_state': JointState, '/diagnostics': DiagnosticArray,
+         '/commands': Float64MultiArray, '/speed_command': Float64}
+MCAP_END = b'\x89MCAP0\r\n'
+
+
+@pytest.fixture
+def peer():
+    p = Peer(_domain_id())
+    yield p
+    p.close()
+
+
+def _stamp(topic, msg):
+    if topic == '/clock':
+        return m.stamp_to_ns(msg.clock)
+    return m.stamp_to_ns(msg.header.stamp)
+
+
+def _read_mcap(path):
+    """(summary, {topic: [(log_time, publish_time, msg)]}, channels by topic) with the
+    mcap reader, every message deserialised by rclpy."""
+    got = {}
+    with open(path, 'rb') as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        header = reader.get_header()
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            got.setdefault(channel.topic, []).append(
+                (msg.log_time, msg.publish_time,
+                 deserialize_message(msg.data, TYPES[channel.topic])))
+        meta = {r.name: r.metadata for r in reader.iter_metadata()}
+    channels = {c.topic: c for c in summary.channels.values()}
+    return header, summary, got, channels, meta
+
+
+def _read_rosbags(path):
+    """{topic: [(log_time, msg)]} with rosbags, types from the file's schemas only."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    got = {}
+    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.EMPTY)) as reader:
+        for conn, stamp, raw in reader.messages():
+            got.setdefault(conn.topic, []).append((stamp, reader.deserialize(raw,
+                                                                             conn.msgtype)))
+    return got
+
+
+def _streaming(path):
+    """Messages and channels the streaming reader yields; whether the file ended whole."""
+    msgs, channels = [], {}
+    try:
+        with open(path, 'rb') as f:
+            for record in StreamReader(f).records:
+                if isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                elif isinstance(record, Message):
+                    msgs.append((channels[record.channel_id], record))
+                elif isinstance(record, Schema):
+                    pass
+        return msgs, True
+    except EndOfFile:
+        return msgs, False
+
+
+def _wait_for_finished_file(path, timeout=30.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        data = Path(path).read_bytes()
+        if len(data) > 16 and data.endswith(MCAP_END):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f'{path} not finished within {timeout} s')
+
+
+# ---------------------------------------------------------------------------- round trip
+def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
+    path = tmp_path / 'run.mcap'
+    got = {t: peer.record(t, ty, RELIABLE if t == '/diagnostics' else qos_profile_sensor_data)
+           for t, ty in TYPES.items() if t not in ('/commands', '/speed_command')}
+    cmd_pub = peer.node.create_publisher(Float64MultiArray, 'commands', COMMAND_BEST_EFFORT)
+    speed_pub = peer.node.create_publisher(Float64, 'speed_command', RELIABLE)
+    p = peer.sim(mode='fast', duration=30.0, publish_rate=0.0, diagnostics_period=0.1,
+                 record=str(path))
+    hashes = {}
+    k = 0
+    end = time.monotonic() + 120
+    while p.poll() is None and time.monotonic() < end:
+        peer.ex.spin_once(timeout_sec=0.005)
+        k += 1
+        if k % 4 == 0:  # refused ones are received (and recorded) too
+            cmd_pub.publish(m.make_command([20.0] * (8 if k % 8 else 3)))
+            speed_pub.publish(Float64(data=83.0 if k % 12 else float('nan')))
+        if '/magnet_states' not in hashes:
+            for info in peer.node.get_publishers_info_by_topic('/magnet_states'):
+                hashes['/magnet_states'] = str(info.topic_type_hash)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 0, out + err
+    peer.spin_for(0.3)
+    s = summary_of(out)
+    assert s['recording'] == 'ok' and s['record'] == str(path)
+    expected = dict(s['published'], **{'/commands': s['commands_received'],
+                                       '/speed_command': s['speed_commands_received']})
+    assert s['recorded'] == expected
+    assert s['published']['/magnet_states'] == s['steps'] + 1  # the initial state too
+    assert s['commands_ignored'] == s['commands_received']  # the built-in law runs
+
+    header, summary, recorded, channels, meta = _read_mcap(path)
+    assert header.profile == 'ros2'
+    assert {t: len(v) for t, v in recorded.items() if v} == {
+        t: n for t, n in expected.items() if n}
+    assert summary.statistics.message_count == sum(expected.values())
+    assert {ci.compression for ci in summary.chunk_indexes} == {'zstd'}
+    # every message a subscriber received is in the file, equal, at its stamp
+    for topic, msgs in got.items():
+        assert msgs, topic
+        by_stamp = {}
+        for log_time, pub_time, msg in recorded[topic]:
+            assert log_time == pub_time
+            if topic != '/diagnostics':
+                assert log_time == _stamp(topic, msg)
+            by_stamp.setdefault(_stamp(topic, msg), []).append(msg)
+        for msg in msgs:
+            assert msg in by_stamp.get(_stamp(topic, msg), []), (topic, _stamp(topic, msg))
+    # received messages are stamped with the sim time at which they were taken
+    for topic in ('/commands', '/speed_command'):
+        for log_time, _, _ in recorded.get(topic, []):
+            assert log_time % 1_000_000 == 0 and 0 <= log_time <= 30_000_000_000
+    # diagnostics say what the recording does
+    last_diag = m.diagnostics_values(got['/diagnostics'][-1])
+    assert last_diag['recording'] == 'ok' and last_diag['record'] == str(path)
+    # schemas, QoS, type hashes
+    for topic, c in channels.items():
+        schema = summary.schemas[c.schema_id]
+        assert schema.encoding == 'ros2msg' and c.message_encoding == 'cdr'
+        assert schema.name == schemas.split_type(schema.name)[0] + '/msg/' + \
+            TYPES[topic].__name__
+        assert schema.data.decode() == schemas.message_definition(schema.name)
+        assert c.metadata['topic_type_hash'] == schemas.type_hash(schema.name) != ''
+    assert channels['/magnet_states'].metadata['topic_type_hash'] == hashes['/magnet_states']
+    qos = {t: yaml.safe_load(c.metadata['offered_qos_profiles'])
+           for t, c in channels.items()}
+    assert all(len(v) == 1 for v in qos.values())
+    assert (qos['/magnet_states'][0]['reliability'], qos['/magnet_states'][0]['depth']) == (
+        'best_effort', 5)
+    assert (qos['/diagnostics'][0]['reliability'], qos['/clock'][0]['depth']) == (
+        'reliable', 1)
+    assert qos['/speed_command'][0]['reliability'] == 'reliable'
+    assert list(qos['/clock'][0]) == list(schemas.QOS_KEYS)
+    # the metadata record: parameters, scenario, version
+    rec = meta['maglev_sim_ros']
+    params = json.loads(rec['parameters'])
+    assert params['mode'] == 'fast' and params['record'] == str(path)
+    scenario = json.loads(rec['scenario'])
+    assert scenario['simulation']['dt'] == 0.001 and 'guideway' in scenario
+    assert rec['package_version'] == '0.1.0'
+    # the second reader, from the schemas in the file alone
+    other = _read_rosbags(path)
+    assert {t: len(v) for t, v in other.items()} == {
+        t: len(v) for t, v in recorded.items() if v}
+    stamp, ms = other['/magnet_states'][-1]
+    log_time, _, mine = recorded['/magnet_states'][-1]
+    assert stamp == log_time
+    assert list(ms.position) == list(mine.position) and list(ms.name) == list(mine.name)
+    acc = other['/car_body/accel'][-1][1]
+    assert acc.accel.linear.z == recorded['/car_body/accel'][-1][2].accel.linear.z
+    assert other['/diagnostics'][-1][1].status[0].values[0].key == 'mode'
+
+
+def test_a_closed_lockstep_loop_records_every_command_it_applied(peer, tmp_path):
+    path = tmp_path / 'loop.mcap'
+    ctl = peer.start(GAP_CONTROLLER, '-p', 'lockstep:=true')
+    p = peer.sim(mode='lockstep', controller='external', duration=0.5, record=str(path))
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 0, out + err
+    peer.stop(ctl)
+    s = summary_of(out)
+    assert s['steps'] == 500 and s['commands_received'] == 500 and s['commands_stale'] == 0
+    _, _, recorded, _, _ = _read_mcap(path)
+    commands = recorded['/commands']
+    assert len(commands) == s['commands_received'] == s['recorded']['/commands']
+    states = {lt for lt, _, _ in recorded['/magnet_states']}
+    for log_time, _, msg in commands:
+        # each command answers the state it was taken for, recorded at that state's stamp
+        assert m.command_stamp_ns(msg) == log_time and log_time in states
+        assert len(msg.data) == 8
+    assert [lt for lt, _, _ in commands] == [k * 1_000_000 for k in range(500)]
+
+
+# ---------------------------------------------------------------------------- endings
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_finish_the_file(peer, tmp_path, sig):
+    path = tmp_path / 'stopped.mcap'
+    clock = peer.record('/clock', Clock, qos_profile_sensor_data)
+    p = peer.sim(record=str(path))  # realtime, until stopped
+    peer.spin_until(lambda: clock and m.stamp_to_ns(clock[-1].clock) > 1_000_000_000, 60,
+                    'a second of sim time')
+    rc, out, err = peer.stop(p, sig, timeout=30)
+    assert rc == 0, out + err
+    s = summary_of(out)
+    assert s['recording'] == 'ok'
+    assert s['recorded'] == dict(s['published'], **{'/commands': 0, '/speed_command': 0})
+    assert f"recording ok: {sum(s['recorded'].values())} messages in {path}" in out
+    assert Path(path).read_bytes().endswith(MCAP_END)
+    with open(path, 'rb') as f:
+        summary = make_reader(f).get_summary()  # summary section, indexes, statistics
+    assert summary.statistics.message_count == sum(s['recorded'].values())
+    assert summary.chunk_indexes
+    last = max(ci.message_end_time for ci in summary.chunk_indexes)
+    # the step a signal interrupts may not be published (rclpy refuses once shut down)
+    assert last in ((s['steps'] - 1) * 1_000_000, s['steps'] * 1_000_000)
+
+
+def test_after_sigkill_the_file_holds_all_but_the_last_second(peer, tmp_path):
+    path = tmp_path / 'killed.mcap'
+    clock = peer.record('/clock', Clock, qos_profile_sensor_data)
+    p = peer.sim(record=str(path))  # realtime
+    peer.spin_until(lambda: clock and m.stamp_to_ns(clock[-1].clock) > 3_000_000_000, 60,
+                    'three seconds of sim time')
+    p.kill()
+    p.wait(timeout=10)
+    last_seen = max(m.stamp_to_ns(c.clock) for c in clock)
+    _wait_for_finished_file(path)  # the writer process finishes the file on its own
+    msgs, whole = _streaming(path)
+    assert whole
+    stamps = sorted(r.log_time for t, r in msgs if t == '/clock')
+    assert stamps == list(range(0, stamps[-1] + 1, 1_000_000))
+    assert stamps[-1] >= last_seen - 1_000_000_000, (stamps[-1], last_seen)
+    for topic in ('/magnet_states', '/vehicle_state'):  # the last step may be cut short
+        states = sorted(r.log_time for t, r in msgs if t == topic)
+        assert states[:len(stamps) - 1] == stamps[:-1], topic
+
+
+# ---------------------------------------------------------------------------- faults
+def test_a_path_in_a_missing_folder_fails_the_recording_not_the_run(peer, tmp_path):
+    path = tmp_path / 'no' / 'such' / 'run.mcap'
+    diag = peer.record('/diagnostics', DiagnosticArray, RELIABLE)
+    p = peer.sim(duration=2.0, diagnostics_period=0.1, record=str(path))  # realtime
+    peer.spin_until(lambda: p.poll() is not None, 120, 'the run to end')
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 0, out + err
+    s = summary_of(out)
+    assert s['steps'] == 2000
+    assert s['recording'] == f'failed: cannot open {path}: No such file or directory'
+    lines = [ln for ln in err.splitlines() if 'recording' in ln]
+    assert len(lines) == 1 and 'failed: cannot open' in lines[0], err
+    assert diag and all(m.diagnostics_values(d)['recording'].startswith('failed: cannot open')
+                        for d in diag)
+    assert not path.parent.exists()
+
+
+def test_an_existing_file_is_refused_at_start_up_unless_overwrite(peer, tmp_path):
+    path = tmp_path / 'old.mcap'
+    path.write_bytes(b'yesterday')
+    p = peer.sim(mode='fast', duration=0.1, record=str(path))
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines == [f'maglev_sim: bad parameter: record: {path} exists; set '
+                     f'record_overwrite:=true to replace it']
+    assert path.read_bytes() == b'yesterday'
+    p = peer.sim(mode='fast', duration=0.1, record=str(path), record_overwrite='true')
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, out + err
+    with open(path, 'rb') as f:
+        assert make_reader(f).get_summary().statistics.message_count == sum(
+            summary_of(out)['recorded'].values())
+
+
+def test_a_full_disk_stops_the_recording_and_the_run_goes_on(peer, tmp_path):
+    """A file size limit (RLIMIT_FSIZE, SIGXFSZ ignored) makes the writer's write() fail
+    with EFBIG as a full disk fails with ENOSPC."""
+    path = tmp_path / 'full.mcap'
+    limit = 4 * 1024 * 1024  # above what Fast DDS and the logs write; ~7 s of recording
+    diag = peer.record('/diagnostics', DiagnosticArray, RELIABLE)
+
+    def limit_size():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    cmd = [str(SIM), '--ros-args', '-p', 'mode:=fast', '-p', 'duration:=20.0', '-p',
+           'diagnostics_period:=0.05', '-p', f'record:={path}']
+    p = subprocess.Popen(cmd, env=peer.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, preexec_fn=limit_size)
+    peer.procs.append(p)
+    peer.spin_until(lambda: p.poll() is not None, 180, 'the run to end')
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 0, out + err
+    s = summary_of(out)
+    assert s['steps'] == 20000 and s['fault'] == ''
+    assert s['recording'].startswith('failed: write error: [Errno 27] File too large; '
+                                     'the file keeps ')
+    lines = [ln for ln in err.splitlines() if 'recording' in ln]
+    assert len(lines) == 1 and 'File too large' in lines[0], err
+    values = [m.diagnostics_values(d)['recording'] for d in diag]
+    assert values[0] == 'ok' and values[-1] == s['recording']
+    assert os.path.getsize(path) <= limit
+    msgs, whole = _streaming(path)
+    assert not whole
+    assert len(msgs) == sum(s['recorded'].values()) > 1000
+    stamps = sorted(r.log_time for t, r in msgs if t == '/clock')
+    assert stamps == list(range(0, stamps[-1] + 1, 1_000_000))
