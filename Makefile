@@ -13,6 +13,11 @@ PIP_QUIET ?= -qq
 PYTEST_ARGS ?=
 SIM_ARGS ?=
 SIM_DURATION ?= 5.0
+# make sim records to runs/<UTC date-time>.mcap; SIM_RECORD=path chooses the file,
+# SIM_RECORD= (empty) records nothing.
+ifeq ($(origin SIM_RECORD),undefined)
+SIM_RECORD := runs/$(shell date -u +%Y%m%dT%H%M%SZ).mcap
+endif
 
 # Environment for anything that loads the ROS 2 wheels (rclpy, messages):
 # - AMENT_PREFIX_PATH: the venv prefix holds the ament index and the .msg files;
@@ -32,7 +37,8 @@ $(ROS_ENV_TARGETS): export MPLBACKEND ?= Agg
 
 help:
 	@echo "make venv       create .venv and install requirements-test.txt + this package (editable)"
-	@echo "make sim        run the sim node on its defaults for SIM_DURATION s (default 5)"
+	@echo "make sim        run the sim node on its defaults for SIM_DURATION s (default 5),"
+	@echo "                recording to runs/<UTC date-time>.mcap (SIM_RECORD= records nothing)"
 	@echo "make test       run the whole test suite (includes slow cases)"
 	@echo "make test-fast  run the tests not marked slow"
 	@echo "make bench      run every bench/*.py (each prints one JSON line)"
@@ -49,9 +55,18 @@ $(STAMP): requirements.txt requirements-test.txt setup.py setup.cfg package.xml
 	@touch $@
 
 # The simulation node with its default parameters (realtime, 300 km/h, built-in controller)
-# for SIM_DURATION s of sim time; it prints a summary line (real-time factor, peaks).
+# for SIM_DURATION s of sim time; it prints a summary line (real-time factor, peaks) and,
+# recording, the file and the commands that replay and analyse it.
 sim: venv
+ifneq ($(strip $(SIM_RECORD)),)
+	@mkdir -p $(dir $(SIM_RECORD))
+	$(VENV)/bin/sim --ros-args -p duration:=$(SIM_DURATION) -p record:=$(SIM_RECORD) $(SIM_ARGS)
+	@echo "recorded: $(SIM_RECORD)"
+	@echo "replay:   $(VENV)/bin/replay $(SIM_RECORD)"
+	@echo "analyse:  $(VENV)/bin/analyze $(SIM_RECORD) --out $(basename $(SIM_RECORD))"
+else
 	$(VENV)/bin/sim --ros-args -p duration:=$(SIM_DURATION) $(SIM_ARGS)
+endif
 
 test: venv
 	$(VPY) -m pytest test/ $(PYTEST_ARGS)

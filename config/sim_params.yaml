@@ -22,3 +22,5 @@ maglev_sim:
     on_fault: stop                  # stop | reset  (contact or diverging state)
     max_gap: 0.05                   # m; a larger gap is a diverging state
     diagnostics_period: 1.0         # s between /diagnostics messages
+    record: ""                      # (ro) MCAP file to record to (rosbag2 form); "" = no recording
+    record_overwrite: false         # (ro) replace an existing record file; false: exit 2 instead
