@@ -79,9 +79,9 @@ def test_csvs_hold_every_message_and_its_values(tmp_path):
     assert s['max_gap_m'] == max(max(x.position) for _, x in states)
     assert s['max_car_body_acceleration_m_s2'] == max(abs(a.accel.linear.z) for a in acc)
     assert s['steps'] == 149 and s['sim_time_s'] == 149 * 0.001
-    assert s['messages'] == {'/magnet_states': 150, '/clock': 150, '/car_body/accel': 150}
+    assert s['recorded'] == {'/magnet_states': 150, '/clock': 150, '/car_body/accel': 150}
     assert s['digest'] is None  # no magnet_feedback/guideway_state: not the node's digest
-    assert s['recording']['complete'] is True
+    assert s['recording_file']['complete'] is True
     for name in PLOTS:
         assert (out / name).read_bytes()[:8] == PNG, name
 
@@ -100,8 +100,8 @@ def test_a_cut_file_is_analysed_to_where_it_ends(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('analyze: short.mcap: cut short'), lines
     s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
-    assert s['recording']['complete'] is False
-    assert s['messages']['/magnet_states'] == n_states
+    assert s['recording_file']['complete'] is False
+    assert s['recorded']['/magnet_states'] == n_states
     _, rows = read_csv(tmp_path / 'out' / 'magnet_states.csv')
     assert 0 < len(rows) == n_states < 300
     # --recover: the same messages in a finalised file
@@ -179,21 +179,21 @@ def test_foxglove_layout_names_topics_and_fields_the_node_publishes():
 
 
 def test_comparison_rows_keep_every_run_apart():
-    a = {'min_gap_m': 0.0098, 'digest': 'aa', 'fault_events': [], 'recording': {
-        'complete': True}, 'messages': {'/x': 1}}
-    b = {'min_gap_m': 0.0097, 'digest': 'bb', 'fault_events': [{}], 'recording': {
-        'complete': False}, 'messages': {'/x': 2}}
+    a = {'min_gap_m': 0.0098, 'digest': 'aa', 'fault_events': [], 'recording_file': {
+        'complete': True}, 'recorded': {'/x': 1}}
+    b = {'min_gap_m': 0.0097, 'digest': 'bb', 'fault_events': [{}], 'recording_file': {
+        'complete': False}, 'recorded': {'/x': 2}}
     rows = {r[0]: r[1:] for r in an.comparison_rows(['a', 'b'], [a, b])}
     assert rows['min_gap_m'] == [0.0098, 0.0097] and rows['digest'] == ['aa', 'bb']
     assert rows['fault_events'] == [0, 1] and rows['recording_complete'] == [True, False]
-    assert 'messages' not in rows  # not a scalar
+    assert 'recorded' not in rows  # not a scalar
     assert math.isfinite(rows['min_gap_m'][0])
 
 
 # ---------------------------------------------------------------------------- real runs
 SIM = BIN / 'sim'
 #: what the node prints that the recording does not hold (realtime's lateness statistics)
-NOT_RECORDED = {'p99_lateness_ms', 'drift_ms'}
+NOT_RECORDED = {'p99_lateness_ms', 'drift_ms', 'recording_writer_cpu_s'}
 #: carried by the diagnostics with 6 significant digits
 SIX_DIGITS = {'max_lateness_ms', 'max_command_wait_ms'}
 
@@ -232,7 +232,7 @@ def test_summary_json_equals_the_summary_the_node_printed(tmp_path):
     proc = run_analyze(path, '--out', out)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     s = json.loads((out / 'summary.json').read_text())
-    assert s['state_every_step'] is True and s['recording']['complete'] is True
+    assert s['state_every_step'] is True and s['recording_file']['complete'] is True
     # every key of the printed summary, the digest of every per-magnet output included
     assert_summary_equal(node, s)
     assert node['steps'] == 500 and s['digest'] == node['digest']
@@ -241,8 +241,8 @@ def test_summary_json_equals_the_summary_the_node_printed(tmp_path):
     rec = open_recording(path)
     for topic, n in rec.message_counts.items():
         _, rows = read_csv(out / an.csv_name(topic))
-        assert len(rows) == n == s['messages'][topic], topic
-    assert s['messages']['/magnet_states'] == 501  # the initial state and 500 steps
+        assert len(rows) == n == s['recorded'][topic], topic
+    assert s['recorded']['/magnet_states'] == 501  # the initial state and 500 steps
     header, rows = read_csv(out / 'magnet_feedback.csv')
     assert header[2:] == list(m.FEEDBACK_NAMES)
     last = deserialize_message(list(rec.messages(['/magnet_feedback']))[-1].data, JointState)
@@ -307,6 +307,6 @@ def test_a_real_recording_cut_short_is_analysed_to_its_last_chunk(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and 'cut short' in lines[0] and 'the last at log time' in lines[0]
     s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
-    assert s['recording']['complete'] is False
-    assert s['recording']['last_log_time_s'] == rec.end.last_log_time_ns * 1e-9
-    assert s['messages'] == rec.message_counts
+    assert s['recording_file']['complete'] is False
+    assert s['recording_file']['last_log_time_s'] == rec.end.last_log_time_ns * 1e-9
+    assert {t: n for t, n in s['recorded'].items() if n} == rec.message_counts

@@ -48,21 +48,25 @@ summary.json
       the diagnostics' ``wall_s`` (the node publishes its loop's wall time in every
       diagnostics message and once more when the loop ends); 6 significant digits, as the
       diagnostics carry them;
-    - ``mode``, ``controller``, ``fault``, ``max_lateness_ms``, ``max_command_wait_ms``
-      and every counter (``commands_received`` ... ``resets``): from the last diagnostics
-      message (the node's final one, published when the run ends);
+    - ``mode``, ``controller``, ``fault``, ``max_lateness_ms``, ``max_command_wait_ms``,
+      every counter (``commands_received`` ... ``resets``), ``record`` (the file as the
+      node was given it) and ``recording`` (its status): from the last diagnostics message
+      (the node's final one, published when the run ends);
+    - ``recorded``: the messages per topic in the file; ``published``: the same for the
+      topics the node publishes (all but ``commands`` and ``speed_command``);
 
     and more: ``duration_s`` (first to last log time), ``max_midspan_displacement_m``
     (largest ``|midspan_displacement|``), ``max_current_a``, ``min_current_a``,
     ``max_magnet_acceleration_m_s2``, ``fault_events`` (each diagnostics message whose
     ``faults`` counter went up: time, fault text, level), ``commands_recorded`` and
-    ``speed_commands_recorded`` (received commands in the file), ``messages`` (per topic),
-    ``state_every_step`` and ``recording`` (how the file ends).
+    ``speed_commands_recorded`` (received commands in the file), ``state_every_step`` and
+    ``recording_file`` (how the file ends).
 
     The peaks and the digest equal the node's only when the state was published every
     step (``publish_rate`` 0, the default): ``state_every_step`` says whether it was; if
     not, the peaks are those of the published samples and ``digest`` is null. Realtime's
-    ``p99_lateness_ms`` and ``drift_ms`` are not in the diagnostics, so not in the summary.
+    ``p99_lateness_ms`` and ``drift_ms`` and the writer's ``recording_writer_cpu_s`` are not
+    in the recording, so not in the summary.
 
 Errors: a missing file, a file that is not MCAP, an unknown message type or a bad option:
 one line on stderr, exit 2.
@@ -94,6 +98,8 @@ COUNTERS = ('commands_received', 'commands_rejected', 'commands_clamped', 'comma
             'speed_commands_received', 'speed_commands_rejected', 'contact_events',
             'divergence_events', 'faults', 'late_steps', 'currents_clipped', 'resets')
 LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+#: the topics the node receives (recorded when taken), by their last name component
+RECEIVED = ('commands', 'speed_command')
 
 
 class _BadOption(Exception):
@@ -288,6 +294,13 @@ class Run:
         out['digest'] = self._digest() if every_step else None
         for k in COUNTERS:
             out[k] = int(last[k]) if k in last else None
+        counts = self.rec.message_counts
+        every = {ch.topic: counts.get(ch.topic, 0) for ch in self.rec.channels.values()}
+        out['published'] = {t: n for t, n in every.items()
+                            if t.rsplit('/', 1)[-1] not in RECEIVED}
+        out['record'] = last.get('record', '')
+        out['recording'] = last.get('recording', '')
+        out['recorded'] = every
         # beyond the node's summary line
         out['duration_s'] = ((self.last_ns - self.first_ns) * 1e-9
                              if self.first_ns is not None else 0.0)
@@ -303,10 +316,9 @@ class Run:
         out['fault_events'] = self._fault_events()
         out['commands_recorded'] = len(s.get('cmd_t', ()))
         out['speed_commands_recorded'] = len(s.get('speed_cmd_t', ()))
-        out['messages'] = dict(self.rec.message_counts)
         out['state_every_step'] = bool(every_step)
         end = self.rec.end
-        out['recording'] = collections.OrderedDict(
+        out['recording_file'] = collections.OrderedDict(
             file=self.path.name, complete=end.complete, finalised=self.rec.finalised,
             ends=end.describe(self.path),
             last_log_time_s=(end.last_log_time_ns * 1e-9
@@ -493,7 +505,7 @@ def comparison_rows(labels, summaries) -> list:
     for k in keys:
         rows.append([k] + [s.get(k) for s in summaries])
     rows.append(['fault_events'] + [len(s.get('fault_events', ())) for s in summaries])
-    rows.append(['recording_complete'] + [s['recording']['complete'] for s in summaries])
+    rows.append(['recording_complete'] + [s['recording_file']['complete'] for s in summaries])
     return rows
 
 
