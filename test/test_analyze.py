@@ -310,3 +310,29 @@ def test_a_real_recording_cut_short_is_analysed_to_its_last_chunk(tmp_path):
     assert s['recording_file']['complete'] is False
     assert s['recording_file']['last_log_time_s'] == rec.end.last_log_time_ns * 1e-9
     assert {t: n for t, n in s['recorded'].items() if n} == rec.message_counts
+
+
+@pytest.mark.ros
+def test_a_closed_loop_run_summary_counts_the_commands_it_recorded(tmp_path):
+    from test_ros_sim import _domain_id, GAP_CONTROLLER, Peer
+    peer = Peer(_domain_id())
+    try:
+        path = tmp_path / 'loop.mcap'
+        ctl = peer.start(GAP_CONTROLLER, '-p', 'lockstep:=true')
+        p = peer.sim(mode='lockstep', controller='external', duration=0.3, record=str(path))
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, out + err
+        peer.stop(ctl)
+    finally:
+        peer.close()
+    from test_ros_sim import summary_of
+    node = summary_of(out)
+    proc = run_analyze(path, '--out', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert_summary_equal(node, s)
+    assert s['commands_recorded'] == s['commands_received'] == node['commands_received'] == 300
+    header, rows = read_csv(tmp_path / 'out' / 'commands.csv')
+    assert header[:3] == ['log_time_ns', 'label', 'data_offset'] and len(rows) == 300
+    # each command is labelled with the state it answers, recorded at that stamp
+    assert all(r[1] == m.command_label(int(r[0])) for r in rows)

@@ -6,6 +6,7 @@ The recordings are written with the ``mcap`` writer in rosbag2's form
 the file: order, bytes, and the ``/clock`` replay publishes from the log times.
 """
 
+import os
 import signal
 import subprocess
 import time
@@ -252,3 +253,60 @@ def test_a_sim_recording_replays_its_values_and_clock(peer, tmp_path):
         assert x == recorded[m.stamp_to_ns(x.header.stamp)]
     got = [m.stamp_to_ns(c.clock) for c in clock]
     assert got == sorted(got) and set(got) <= set(clock_times) and len(got) >= 0.9 * 201
+
+
+def _children(pid):
+    try:
+        with open(f'/proc/{pid}/task/{pid}/children') as f:
+            return [int(x) for x in f.read().split()]
+    except OSError:
+        return []
+
+
+def test_a_recording_whose_writer_was_killed_too_is_read_replayed_and_analysed(peer,
+                                                                               tmp_path):
+    """SIGKILL of the simulator and of its writer process at once: the file has no footer;
+    reader, replay and analyze take every complete chunk, and say where it ends."""
+    from maglev_sim_ros.recording.reader import open_recording
+    path = tmp_path / 'killed.mcap'
+    clock = peer.record('/clock', Clock, DEEP_BEST_EFFORT)
+    p = peer.sim(record=str(path))  # realtime, until killed
+    peer.spin_until(lambda: clock and m.stamp_to_ns(clock[-1].clock) > 2_000_000_000, 60,
+                    'two seconds of sim time')
+    writers = _children(p.pid)
+    assert writers, 'no writer process'
+    for pid in [p.pid] + writers:
+        os.kill(pid, signal.SIGKILL)
+    p.wait(timeout=10)
+    peer.procs.remove(p)  # killed on purpose: not a failure of the peers
+    for f in (p.stdout, p.stderr):
+        f.close()
+    for pid in writers:  # reaped by init once the simulator is gone; wait until it is
+        end = time.monotonic() + 10
+        while os.path.exists(f'/proc/{pid}') and time.monotonic() < end:
+            time.sleep(0.05)
+    last_seen = max(m.stamp_to_ns(c.clock) for c in clock)
+    rec = open_recording(path)
+    assert rec.cut_short
+    assert rec.end.last_log_time_ns >= last_seen - 1_000_000_000  # at most 1 s lost
+    n_states = rec.message_counts['/magnet_states']
+    # replay: what it holds, one line on stderr
+    states = peer.record('magnet_states', JointState, DEEP_BEST_EFFORT)
+    r = replay(peer, path, '--topics', 'magnet_states')  # best effort, as recorded
+    out, err = run_to_end(peer, r)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and 'cut short' in lines[0], err
+    assert f'published {n_states} messages' in out
+    assert len(states) >= 0.8 * n_states
+    recorded = {m.stamp_to_ns(x.header.stamp): x for _, x in rec.decoded(['/magnet_states'])}
+    assert all(x == recorded[m.stamp_to_ns(x.header.stamp)] for x in states)
+    # analyze: the same, and its numbers are of what the file holds
+    from test_analyze import run_analyze
+    proc = run_analyze(path, '--out', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and 'cut short' in proc.stderr
+    import json
+    s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert s['recorded']['/magnet_states'] == n_states
+    assert s['recording_file']['complete'] is False
+    assert s['min_gap_m'] == min(min(x.position) for _, x in rec.decoded(['/magnet_states']))
