@@ -523,3 +523,22 @@ def test_frames_survive_a_stream_cut_anywhere(tmp_path):
     with open(tmp_path / 'pieces.mcap', 'rb') as f:
         msgs = [m for _, _, m in make_reader(f).iter_messages()]
     assert [m.data for m in msgs] == [bytes([k, k, k]) for k in range(100)]
+
+
+def test_write_many_records_one_stamp_for_several_channels(tmp_path):
+    path = tmp_path / 'many.mcap'
+    r = Recorder(path)
+    a = r.add_channel('/a', 'std_msgs/msg/Float64')
+    b = r.add_channel('/b', 'std_msgs/msg/Float64')
+    from std_msgs.msg import Float64
+    items = [(a, bytearray(serialize_exact(Float64(data=1.0)))),
+             (b, bytearray(serialize_exact(Float64(data=2.0))))]
+    for k in range(10):
+        assert r.write_many(items, k * 1000)
+    assert r.close() == 'ok' and r.counts == {'/a': 10, '/b': 10}
+    with open(path, 'rb') as f:
+        got = [(c.topic, m.log_time, m.publish_time,
+                serialization.deserialize_message(m.data, Float64).data)
+               for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
+    assert got == [(t, k * 1000, k * 1000, v) for k in range(10)
+                   for t, v in (('/a', 1.0), ('/b', 2.0))]

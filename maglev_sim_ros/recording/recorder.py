@@ -232,6 +232,26 @@ class Recorder:
             self._send()
         return True
 
+    def write_many(self, items, stamp_ns: int) -> bool:
+        """:meth:`write_channel` for several messages of one stamp: ``items`` is a sequence
+        of ``(channel_id, data)`` (the ``sim`` node's state messages of a step)."""
+        if self._status != 'ok':
+            return False
+        batch = self._batch
+        pack = FRAME.pack
+        counts = self._counts
+        for cid, data in items:
+            batch += pack(MESSAGE, cid, stamp_ns, stamp_ns, len(data))
+            batch += data
+            counts[cid - 1] += 1
+        self.last_stamp_ns = stamp_ns
+        if self._sent_stamp is None:
+            self._sent_stamp = stamp_ns
+        if len(batch) >= self._send_at or stamp_ns - self._sent_stamp >= SEND_PERIOD_NS:
+            self._sent_stamp = stamp_ns
+            self._send()
+        return True
+
     def _frame(self, kind, cid, t1, t2, payload) -> None:
         if self._status != 'ok':
             return

@@ -216,6 +216,10 @@ class MaglevSimNode(Node):
         for key, sub in (('commands', self._sub_cmd), ('speed_command', self._sub_speed)):
             self._rec_ids[key] = rec.add_channel(sub.topic_name, _type_name(sub.msg_type),
                                                  [sub.qos_profile])
+        # the state messages of a step, in publish order, as the recorder takes them: the
+        # buffers are the ones SerializedStepMessages refills in place every step
+        self._rec_state = [(self._rec_ids[k], data) for k, data in self.wire.fill(
+            self.stepper.out, 0)]
         self._check_recording()
 
     def _check_recording(self) -> None:
@@ -252,7 +256,13 @@ class MaglevSimNode(Node):
     def emit(self, key: str, data, stamp_ns: int) -> None:
         """The one publishing path: every outgoing message goes through here, serialized
         (``bytes``, or a ``bytearray`` of :class:`.messages.SerializedStepMessages`), to
-        the publisher's ``publish_raw``, then, the same bytes, to the recorder."""
+        the publisher's ``publish_raw``, then, the same bytes, to the recorder (the state
+        messages of a step in one call, :meth:`_publish_state`)."""
+        self._send(key, data)
+        if self._recorder is not None:
+            self._recorder.write_channel(self._rec_ids[key], data, stamp_ns)
+
+    def _send(self, key: str, data) -> None:
         try:
             self._publish_raw[key](data)
         except TypeError:  # a binding that takes bytes only: copy from now on
@@ -260,8 +270,6 @@ class MaglevSimNode(Node):
             self._publish_raw[key] = lambda b: send(bytes(b))
             self._publish_raw[key](data)
         self._published[key] += 1
-        if self._recorder is not None:
-            self._recorder.write_channel(self._rec_ids[key], data, stamp_ns)
 
     def _stamp_ns(self) -> int:
         return self.stepper.n_steps * self.settings.dt_ns
@@ -270,8 +278,20 @@ class MaglevSimNode(Node):
         stamp_ns = self._stamp_ns()
         # pre-serialized messages: the same bytes on the wire as message objects would
         # give, a third of the cost
-        for key, data in self.wire.fill(out, stamp_ns):
-            self.emit(key, data, stamp_ns)
+        order = self.wire.fill(out, stamp_ns)
+        rec = self._recorder
+        if rec is None:
+            for key, data in order:
+                self._send(key, data)
+        else:
+            sent = 0
+            try:
+                for key, data in order:
+                    self._send(key, data)
+                    sent += 1
+            finally:  # what was published, also when shutdown interrupts the step
+                rec.write_many(self._rec_state if sent == len(order)
+                               else self._rec_state[:sent], stamp_ns)
         self._pending_ns = stamp_ns
 
     def _publish_clock(self) -> None:
