@@ -40,7 +40,9 @@ End
     lingers 0.2 s for best-effort ones, and exits 0. While replaying as fast as possible, a
     reliable publisher also waits for acknowledgement whenever its history depth is
     filled, so that keep-last history does not overwrite samples a matched subscriber has
-    not yet received. ``--loop`` replays until interrupted. SIGINT ends it cleanly (exit 0).
+    not yet received. ``--loop`` replays until interrupted, each pass from the start
+    (``--start`` applies to each; the log times, and so ``/clock``, jump back between
+    passes). SIGINT ends it cleanly (exit 0).
 
 Bad input: a missing file, a file that is not MCAP, an unknown message type, a topic that
 is not in the file, or a bad option prints one line on stderr and exits 2. A file cut short
