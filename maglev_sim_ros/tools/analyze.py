@@ -200,12 +200,11 @@ class Run:
         self.label = label or self.path.stem
         self.rec = open_recording(self.path)
         self.rec.check_types()
-        self.tables = collections.OrderedDict()  # topic -> [columns], [rows]
+        self.tables = collections.OrderedDict()  # topic -> ({column: index}, rows)
         self._collect()
 
     def _collect(self) -> None:
-        rows = collections.OrderedDict()
-        cols = {}
+        tabs = collections.OrderedDict()  # topic -> ({column: index}, [(log time, [values])])
         self.first_ns = self.last_ns = None
         series = collections.defaultdict(list)
         diags = []
@@ -214,16 +213,17 @@ class Run:
             if self.first_ns is None:
                 self.first_ns = t
             self.last_ns = t
-            flat = flatten(rec.msg_type, msg)
-            c = cols.setdefault(rec.topic, {})
-            for name, _ in flat:
-                c.setdefault(name, len(c))
-            rows.setdefault(rec.topic, []).append((t, dict(flat)))
+            index, rows = tabs.setdefault(rec.topic, ({}, []))
+            row = [''] * len(index)
+            for name, value in flatten(rec.msg_type, msg):
+                k = index.get(name)
+                if k is None:  # a column first seen in this message
+                    k = index[name] = len(index)
+                    row.append('')
+                row[k] = value
+            rows.append((t, row))
             self._take(rec.topic, msg, t, series, diags)
-        for topic, r in rows.items():
-            names = list(cols[topic])
-            self.tables[topic] = (['log_time_ns'] + names,
-                                  [[t] + [_cell(d.get(n, '')) for n in names] for t, d in r])
+        self.tables = tabs
         self.series = {k: np.asarray(v, dtype=float) for k, v in series.items()}
         self.diagnostics = diags
 
@@ -364,12 +364,14 @@ class Run:
     def write_csvs(self, out: Path) -> dict:
         """One CSV per topic into ``out``; returns topic -> file name."""
         names = {}
-        for topic, (header, rows) in self.tables.items():
+        for topic, (index, rows) in self.tables.items():
             name = csv_name(topic)
+            n = len(index)
             with open(out / name, 'w', newline='') as f:
                 w = csv.writer(f)
-                w.writerow(header)
-                w.writerows(rows)
+                w.writerow(['log_time_ns'] + list(index))
+                for t, row in rows:
+                    w.writerow([t] + [_cell(v) for v in row] + [''] * (n - len(row)))
             names[topic] = name
         return names
 

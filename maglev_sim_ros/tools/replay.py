@@ -37,12 +37,13 @@ Clock
 End
     After the last message replay waits until every reliable publisher's messages are
     acknowledged by its matched subscribers (``wait_for_all_acked``, at most 5 s), then
-    lingers 0.2 s for best-effort ones, and exits 0. While replaying as fast as possible, a
-    reliable publisher also waits for acknowledgement whenever its history depth is
-    filled, so that keep-last history does not overwrite samples a matched subscriber has
-    not yet received. ``--loop`` replays until interrupted, each pass from the start
-    (``--start`` applies to each; the log times, and so ``/clock``, jump back between
-    passes). SIGINT ends it cleanly (exit 0).
+    lingers 0.2 s for best-effort ones, and exits 0. While replaying, a reliable publisher
+    also waits for acknowledgement (at most 1 s) whenever it has published as many messages
+    as its history depth since the last wait, so that keep-last history does not overwrite
+    samples a matched subscriber has not yet received (as fast as possible, replay then
+    goes at the pace of its slowest reliable subscriber). ``--loop`` replays until
+    interrupted, each pass from the start (``--start`` applies to each; the log times, and
+    so ``/clock``, jump back between passes). SIGINT ends it cleanly (exit 0).
 
 Bad input: a missing file, a file that is not MCAP, an unknown message type, a topic that
 is not in the file, or a bad option prints one line on stderr and exits 2. A file cut short
@@ -235,7 +236,7 @@ class Player:
             self.last_ns = t
             self.play_wall = time.perf_counter() - self._play_wall0
             acked = self._acked.get(msg.topic)
-            if acked is not None and not paced:
+            if acked is not None:
                 acked[2] += 1
                 if acked[2] >= acked[1]:  # the history is full: let it drain
                     acked[0].wait_for_all_acked(wait)
