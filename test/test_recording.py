@@ -542,3 +542,17 @@ def test_write_many_records_one_stamp_for_several_channels(tmp_path):
                for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
     assert got == [(t, k * 1000, k * 1000, v) for k in range(10)
                    for t, v in (('/a', 1.0), ('/b', 2.0))]
+
+
+def test_a_writer_that_dies_fails_the_recording_with_its_reason(tmp_path):
+    r = Recorder(tmp_path / 'dead.mcap')
+    cid = r.add_channel('/clock', 'rosgraph_msgs/msg/Clock')
+    assert r.write_channel(cid, bytes(12), 0) and r.poll() == 'ok'
+    r._proc.kill()
+    r._proc.wait()
+    end = time.monotonic() + 10
+    while r.poll() == 'ok' and time.monotonic() < end:
+        r.write_channel(cid, bytes(100_000), 1)  # fills the batch: sends, meets EPIPE
+    assert r.status.startswith('failed: the writer process ended (code -9)')
+    assert r.write_channel(cid, bytes(12), 2) is False
+    assert r.close() == r.status

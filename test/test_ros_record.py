@@ -229,6 +229,37 @@ def test_a_closed_lockstep_loop_records_every_command_it_applied(peer, tmp_path)
     assert [lt for lt, _, _ in commands] == [k * 1_000_000 for k in range(500)]
 
 
+def test_after_a_reset_the_log_time_goes_on_and_publish_time_restarts(peer, tmp_path):
+    """Sim time restarts at 0 on reset; a file read in log-time order must not interleave
+    the two runs, so log_time continues and publish_time (the stamp) restarts."""
+    path = tmp_path / 'reset.mcap'
+    clock = peer.record('/clock', Clock, qos_profile_sensor_data)
+    p = peer.sim(record=str(path))  # realtime
+    peer.spin_until(lambda: clock and m.stamp_to_ns(clock[-1].clock) > 500_000_000, 60,
+                    'half a second of sim time')
+    assert peer.call('reset').success
+    n = len(clock)
+    peer.spin_until(lambda: len(clock) > n and m.stamp_to_ns(clock[-1].clock) < 400_000_000
+                    and m.stamp_to_ns(clock[-1].clock) > 300_000_000, 60, 'after the reset')
+    rc, out, err = peer.stop(p, timeout=30)
+    assert rc == 0, out + err
+    s = summary_of(out)
+    assert s['resets'] == 1 and s['recording'] == 'ok'
+    _, _, recorded, _, _ = _read_mcap(path)
+    log = [lt for lt, _, _ in recorded['/clock']]
+    pub = [pt for _, pt, _ in recorded['/clock']]
+    assert log == sorted(log) and len(set(log)) == len(log)
+    drops = [k for k in range(1, len(pub)) if pub[k] < pub[k - 1]]
+    assert len(drops) == 1
+    k = drops[0]
+    assert pub[k] == 0 and log[k] == log[k - 1] + 1_000_000
+    assert all(lt - pt == log[k] for lt, pt in zip(log[k:], pub[k:]))
+    assert all(lt == pt for lt, pt in zip(log[:k], pub[:k]))
+    for topic in ('/magnet_states', '/diagnostics'):
+        times = [lt for lt, _, _ in recorded[topic]]
+        assert times == sorted(times), topic
+
+
 # ---------------------------------------------------------------------------- endings
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_sigint_and_sigterm_finish_the_file(peer, tmp_path, sig):

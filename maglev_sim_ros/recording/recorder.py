@@ -102,7 +102,7 @@ class Recorder:
         if compression not in COMPRESSIONS:
             raise ValueError(f'compression: must be one of {", ".join(COMPRESSIONS)}, '
                              f'got {compression!r}')
-        self.path = Path(path)
+        self.path = Path(path).expanduser()
         self._channels = {}  # topic -> (channel id, type name)
         self._topics = []  # channel id - 1 -> topic
         self._counts = []  # channel id - 1 -> messages handed to the writer
@@ -116,6 +116,7 @@ class Recorder:
         self._out = None
         self._status_buf = b''
         self._writer_error = ''
+        self._writer_said = ''  # its last line that is not a status (a traceback's last)
         self.last_stamp_ns = None
         self.writer_cpu_s = None  # CPU time of the writer process (s), known after close()
         flags = os.O_WRONLY | os.O_CREAT | getattr(os, 'O_CLOEXEC', 0)
@@ -141,7 +142,7 @@ class Recorder:
     def _start_writer(self, fd, compression, chunk_size, flush_period_ns, library):
         self._proc = subprocess.Popen(
             [sys.executable, '-m', 'maglev_sim_ros.recording._writer', str(fd)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             pass_fds=(fd,), start_new_session=True)  # Ctrl-C reaches the caller only
         self._out = self._proc.stdin.fileno()
         try:
@@ -232,7 +233,7 @@ class Recorder:
             self._send()
         return True
 
-    def write_many(self, items, stamp_ns: int) -> bool:
+    def write_many(self, items, stamp_ns: int, publish_time_ns: int | None = None) -> bool:
         """:meth:`write_channel` for several messages of one stamp: ``items`` is a sequence
         of ``(channel_id, data)`` (the ``sim`` node's state messages of a step)."""
         if self._status != 'ok':
@@ -240,8 +241,9 @@ class Recorder:
         batch = self._batch
         pack = FRAME.pack
         counts = self._counts
+        pub = stamp_ns if publish_time_ns is None else publish_time_ns
         for cid, data in items:
-            batch += pack(MESSAGE, cid, stamp_ns, stamp_ns, len(data))
+            batch += pack(MESSAGE, cid, stamp_ns, pub, len(data))
             batch += data
             counts[cid - 1] += 1
         self.last_stamp_ns = stamp_ns
@@ -273,7 +275,7 @@ class Recorder:
                            f'(disk too slow?)')
         except OSError:  # the writer is gone (EPIPE): say why, if it said
             self._read_status()
-            self._fail(self._writer_error or 'the writer process ended')
+            self._fail(self._writer_error or self._ended())
         self._send_at = len(self._batch) + SEND_BYTES
 
     # ------------------------------------------------------------------ status
@@ -309,10 +311,20 @@ class Recorder:
             kind, _, text = line.decode('utf-8', 'replace').partition(' ')
             if kind == 'error' and not self._writer_error:
                 self._writer_error = text
+            elif kind != 'done' and line.strip():
+                self._writer_said = line.decode('utf-8', 'replace').strip()
             elif kind == 'done':
-                done = json.loads(text)
-                self._written = done['in_file']
-                self.writer_cpu_s = float(done['cpu_s'])
+                try:
+                    done = json.loads(text)
+                    self._written = done['in_file']
+                    self.writer_cpu_s = float(done['cpu_s'])
+                except (ValueError, KeyError, TypeError):
+                    self._writer_said = f'unreadable final status {text[:200]!r}'
+
+    def _ended(self) -> str:
+        code = self._proc.poll() if self._proc is not None else None
+        why = f' ({self._writer_said})' if self._writer_said else ''
+        return f'the writer process ended (code {code}) before finishing the file{why}'
 
     def _fail(self, reason: str) -> None:
         if self._status == 'ok':
@@ -386,8 +398,7 @@ class Recorder:
         if self._writer_error:
             self._fail(self._writer_error)
         elif self._written is None:
-            self._fail(f'the writer process ended with code {proc.returncode} before '
-                       f'finishing the file')
+            self._fail(self._ended())
         return self._status
 
     def __enter__(self):

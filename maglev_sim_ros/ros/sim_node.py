@@ -186,6 +186,7 @@ class MaglevSimNode(Node):
         self._last_diag = (time.perf_counter(), 0)
         self._recorder = None
         self._rec_ids = {}
+        self._rec_offset_ns = 0  # log time - stamp: sim time run before the last reset
         self._rec_status = 'off'
         if st.record:
             self._open_recording(values)
@@ -202,8 +203,9 @@ class MaglevSimNode(Node):
         metadata = {
             'parameters': values, 'scenario': st.scenario.to_dict(),
             'package_version': package_version(), 'node': self.get_fully_qualified_name(),
-            'time': 'log_time = publish_time = sim time of the step, ns; received messages: '
-                    'the sim time when they were taken'}
+            'time': 'publish_time = sim time of the step (the stamp), ns; received messages: '
+                    'the sim time when they were taken; log_time = publish_time plus the sim '
+                    'time run before the last reset (equal without resets)'}
         try:
             rec = Recorder(st.record, overwrite=st.record_overwrite, metadata=metadata)
         except FileExistsError:
@@ -260,7 +262,8 @@ class MaglevSimNode(Node):
         messages of a step in one call, :meth:`_publish_state`)."""
         self._send(key, data)
         if self._recorder is not None:
-            self._recorder.write_channel(self._rec_ids[key], data, stamp_ns)
+            self._recorder.write_channel(self._rec_ids[key], data,
+                                         stamp_ns + self._rec_offset_ns, stamp_ns)
 
     def _send(self, key: str, data) -> None:
         try:
@@ -291,7 +294,8 @@ class MaglevSimNode(Node):
                     sent += 1
             finally:  # what was published, also when shutdown interrupts the step
                 rec.write_many(self._rec_state if sent == len(order)
-                               else self._rec_state[:sent], stamp_ns)
+                               else self._rec_state[:sent],
+                               stamp_ns + self._rec_offset_ns, stamp_ns)
         self._pending_ns = stamp_ns
 
     def _publish_clock(self) -> None:
@@ -335,7 +339,9 @@ class MaglevSimNode(Node):
         """Every ``commands`` message taken (callback or direct take): while recording it
         arrives serialized, is recorded at the current sim time, then deserialized."""
         if self._raw_in:
-            self._recorder.write_channel(self._rec_ids['commands'], msg, self._stamp_ns())
+            now = self._stamp_ns()
+            self._recorder.write_channel(self._rec_ids['commands'], msg,
+                                         now + self._rec_offset_ns, now)
             try:
                 msg = deserialize_message(msg, Float64MultiArray)
             except Exception as exc:  # bytes that are not a Float64MultiArray
@@ -350,8 +356,9 @@ class MaglevSimNode(Node):
     def _speed_command_in(self, msg) -> None:
         """Like :meth:`_command_in`, for ``speed_command``."""
         if self._raw_in:
+            now = self._stamp_ns()
             self._recorder.write_channel(self._rec_ids['speed_command'], msg,
-                                         self._stamp_ns())
+                                         now + self._rec_offset_ns, now)
             try:
                 msg = deserialize_message(msg, Float64)
             except Exception as exc:
@@ -602,6 +609,9 @@ class MaglevSimNode(Node):
         return False
 
     def _reset(self) -> None:
+        # sim time restarts at 0; the recording's log time goes on from where it was, so
+        # that the file stays in time order (publish_time keeps the stamps)
+        self._rec_offset_ns += self._stamp_ns() + self.settings.dt_ns
         self.stepper.reset()
         self.counters['resets'] += 1
         self._fault = ''
