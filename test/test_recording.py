@@ -556,3 +556,32 @@ def test_a_writer_that_dies_fails_the_recording_with_its_reason(tmp_path):
     assert r.status.startswith('failed: the writer process ended (code -9)')
     assert r.write_channel(cid, bytes(12), 2) is False
     assert r.close() == r.status
+
+
+def test_serialize_exact_cuts_rmw_padding_and_keeps_the_message():
+    from maglev_sim_ros.ros import messages as m
+    msg = _joint_state(5)  # velocity and effort empty: rmw pads to its estimate
+    full = serialization.serialize_message(msg)
+    exact = serialize_exact(msg)
+    assert len(full) - len(exact) == 8
+    assert serialization.deserialize_message(exact, JointState) == msg
+    with pytest.raises(Exception):
+        serialization.deserialize_message(exact[:-1], JointState)
+    # the node's pre-serialized templates are exact too
+    for key, buf in m.SerializedStepMessages()._order:
+        mtype = m.STATE_TOPICS[key][1]
+        serialization.deserialize_message(bytes(buf), mtype)
+        with pytest.raises(Exception):
+            serialization.deserialize_message(bytes(buf[:-1]), mtype)
+
+
+def test_record_parameters_are_checked():
+    from maglev_sim_ros.core.params import ParameterError
+    from maglev_sim_ros.ros.params import settings_from_values
+    st = settings_from_values({'record': '/tmp/x.mcap', 'record_overwrite': True})
+    assert (st.record, st.record_overwrite) == ('/tmp/x.mcap', True)
+    assert settings_from_values({}).record == ''
+    with pytest.raises(ParameterError, match='record: must be a file path or empty'):
+        settings_from_values({'record': 3})
+    with pytest.raises(ParameterError, match='record_overwrite: must be true or false'):
+        settings_from_values({'record_overwrite': 'yes'})
