@@ -336,3 +336,31 @@ def test_a_closed_loop_run_summary_counts_the_commands_it_recorded(tmp_path):
     assert header[:3] == ['log_time_ns', 'label', 'data_offset'] and len(rows) == 300
     # each command is labelled with the state it answers, recorded at that stamp
     assert all(r[1] == m.command_label(int(r[0])) for r in rows)
+
+
+@pytest.mark.ros
+def test_a_run_with_a_reset_gives_the_node_summary(tmp_path):
+    """After a reset the stamps restart at 0 (the log time goes on): steps, peaks and the
+    digest still follow the node's definitions (the reset's initial state counts)."""
+    from rosgraph_msgs.msg import Clock
+    from rclpy.qos import qos_profile_sensor_data
+    from test_ros_sim import _domain_id, Peer, summary_of
+    path = tmp_path / 'reset.mcap'
+    peer = Peer(_domain_id())
+    try:
+        clock = peer.record('clock', Clock, qos_profile_sensor_data)
+        p = peer.sim(record=str(path), duration=2.0, diagnostics_period=0.1)
+        peer.spin_until(lambda: clock and m.stamp_to_ns(clock[-1].clock) > 300_000_000, 60,
+                        'a third of the run')
+        assert peer.call('reset').success
+        out, err = p.communicate(timeout=60)
+        assert p.returncode == 0, out + err
+    finally:
+        peer.close()
+    node = summary_of(out)
+    assert node['resets'] == 1 and node['steps'] > 2000
+    proc = run_analyze(path, '--out', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert_summary_equal(node, s)
+    assert s['duration_s'] > 2.0  # the log time went on across the reset

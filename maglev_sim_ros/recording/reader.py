@@ -172,13 +172,16 @@ class ChannelInfo:
 
 
 class RecordedMessage(NamedTuple):
-    """One recorded message: its CDR bytes as published and its log time (ns, sim time)."""
+    """One recorded message: its CDR bytes as published, its log time and publish time
+    (ns; for ``sim`` recordings sim time: the publish time is the step's stamp, the log time
+    the same but going on across a reset, where the stamps restart at 0)."""
 
     topic: str
     msg_type: str
     data: bytes
     log_time_ns: int
     channel: ChannelInfo
+    publish_time_ns: int = 0
 
 
 @dataclass
@@ -362,7 +365,8 @@ class Recording:
                                    record_size_limit=max(self.file_size, 1))
             for _schema, ch, msg in reader.iter_messages(log_time_order=False):
                 info = self.channels[ch.id]
-                yield RecordedMessage(info.topic, info.msg_type, msg.data, msg.log_time, info)
+                yield RecordedMessage(info.topic, info.msg_type, msg.data, msg.log_time, info,
+                                      msg.publish_time)
 
     def _stream(self) -> Iterator[RecordedMessage]:
         """Read from the start, record by record; stop at the first incomplete record."""
@@ -402,7 +406,7 @@ class Recording:
                         end.last_log_time_ns = r.log_time
                         counts[info.topic] = counts.get(info.topic, 0) + 1
                         yield RecordedMessage(info.topic, info.msg_type, r.data, r.log_time,
-                                              info)
+                                              info, r.publish_time)
                     elif isinstance(r, Schema):
                         self.schemas[r.id] = r
                     elif isinstance(r, Channel):
@@ -494,8 +498,8 @@ def recover(src, dst, overwrite: bool = False) -> ReadEnd:
     Everything :meth:`Recording.messages` reads from ``src`` is written again with the
     ``mcap`` writer (zstd chunks, full summary and indexes): the header's profile, every
     schema and channel (with their metadata), the metadata records, and the messages with
-    their log and publish times (the publish time is the log time, as the recorder writes
-    it). Returns where ``src`` ended. ``dst`` must not exist unless ``overwrite``.
+    their log and publish times, in their order. Returns where ``src`` ended. ``dst`` must
+    not exist unless ``overwrite``.
     """
     from mcap.writer import CompressionType, Writer
 
@@ -524,7 +528,7 @@ def recover(src, dst, overwrite: bool = False) -> ReadEnd:
                 channel_ids[ch.id] = w.register_channel(ch.topic, ch.message_encoding, sid,
                                                         dict(ch.metadata))
             sequence += 1
-            w.add_message(channel_ids[ch.id], msg.log_time_ns, msg.data, msg.log_time_ns,
+            w.add_message(channel_ids[ch.id], msg.log_time_ns, msg.data, msg.publish_time_ns,
                           sequence)
         for name, data in rec.metadata.items():
             w.add_metadata(name, {str(k): str(v) for k, v in data.items()})

@@ -8,7 +8,8 @@
 
 One recording: ``DIR`` receives
 
-- ``gaps.png``, ``currents.png``, ``magnet_accelerations.png`` (per magnet),
+- plotted against the log time (the sim time, going on across a reset):
+  ``gaps.png``, ``currents.png``, ``magnet_accelerations.png`` (per magnet),
   ``car_body_acceleration.png`` (with the +-0.6 m/s^2 comfort limit drawn),
   ``midspan_displacement.png``, ``speed_position.png``;
 - one CSV per topic (``/car_body/accel`` -> ``car_body_accel.csv``), one row per message, a
@@ -230,22 +231,25 @@ class Run:
     def _take(self, topic, msg, t, s, diags) -> None:
         """Keep what the plots and the summary need (topic names as the node publishes)."""
         name = topic.rsplit('/', 1)[-1]
+        x = t * 1e-9  # plotted against the log time: it goes on across a reset
         if topic.endswith('car_body/accel'):
-            s['acc_t'].append(_stamp(msg.header.stamp))
+            s['acc_t'].append(x)
             s['acc_z'].append(msg.accel.linear.z)
         elif name == 'magnet_states':
-            s['ms_t'].append(_stamp(msg.header.stamp))
+            s['ms_t'].append(x)
+            s['ms_stamp_ns'].append(msg.header.stamp.sec * 1_000_000_000
+                                    + msg.header.stamp.nanosec)
             s['gap'].append(list(msg.position))
             s['gap_rate'].append(list(msg.velocity))
             s['force'].append(list(msg.effort))
         elif name == 'magnet_feedback':
-            s['fb_t'].append(_stamp(msg.header.stamp))
+            s['fb_t'].append(x)
             s['feedback'].append(list(msg.position))
         elif name == 'guideway_state':
-            s['gw_t'].append(_stamp(msg.header.stamp))
+            s['gw_t'].append(x)
             s['guideway'].append(list(msg.position))
         elif name == 'vehicle_state':
-            s['vs_t'].append(_stamp(msg.header.stamp))
+            s['vs_t'].append(x)
             s['position'].append(msg.position[0] if len(msg.position) else math.nan)
             s['speed'].append(msg.velocity[0] if len(msg.velocity) else math.nan)
         elif name == 'clock':
@@ -267,8 +271,8 @@ class Run:
         out['mode'] = last.get('mode', '')
         out['controller'] = last.get('controller', '')
         clock = s.get('clock_ns', np.zeros(0)).astype(np.int64)
-        if len(clock) == 0 and 'ms_t' in s:  # no clock recorded: the state stamps
-            clock = np.round(s['ms_t'] * 1e9).astype(np.int64)
+        if len(clock) == 0 and 'ms_stamp_ns' in s:  # no clock recorded: the state stamps
+            clock = s['ms_stamp_ns'].astype(np.int64)
         diffs = np.diff(clock)
         steps = int(np.count_nonzero(diffs > 0))
         pos = diffs[diffs > 0]
@@ -374,10 +378,6 @@ class Run:
                     w.writerow([t] + [_cell(v) for v in row] + [''] * (n - len(row)))
             names[topic] = name
         return names
-
-
-def _stamp(st) -> float:
-    return st.sec + st.nanosec * 1e-9
 
 
 def _float(v) -> float:

@@ -33,7 +33,9 @@ Clock
     messages; so there is exactly one clock either way, and a recording without a clock
     (or ``--topics`` without it) can still drive nodes with ``use_sim_time:=true``. For a
     recording of ``sim`` the two clocks carry the same times (the recorder's log time is the
-    step's stamp).
+    step's stamp) up to a ``reset`` of the simulator: after one the recorded ``/clock``
+    restarts at 0 with the stamps, while the log times, and so the ``--clock`` clock, go on;
+    replay the recorded ``/clock`` (no ``--clock``) to give nodes the simulator's own time.
 End
     After the last message replay waits until every reliable publisher's messages are
     acknowledged by its matched subscribers (``wait_for_all_acked``, at most 5 s), then
