@@ -364,3 +364,21 @@ def test_a_run_with_a_reset_gives_the_node_summary(tmp_path):
     s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
     assert_summary_equal(node, s)
     assert s['duration_s'] > 2.0  # the log time went on across the reset
+
+
+@pytest.mark.ros
+def test_a_run_publishing_every_tenth_step_is_summarised_from_its_samples(tmp_path):
+    path = tmp_path / 'sampled.mcap'
+    node = record_sim(path, mode='fast', duration=0.3, publish_rate=100.0)
+    proc = run_analyze(path, '--out', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert s['state_every_step'] is False and s['digest'] is None
+    assert s['steps'] == node['steps'] == 300  # the clock goes every step
+    assert s['sim_time_s'] == node['sim_time_s']
+    assert s['recorded']['/magnet_states'] == 31  # the initial state and every 10th step
+    # peaks of the samples: never beyond the node's, which saw every step
+    assert node['min_gap_m'] <= s['min_gap_m'] <= s['max_gap_m'] <= node['max_gap_m']
+    assert s['max_car_body_acceleration_m_s2'] <= node['max_car_body_acceleration_m_s2']
+    for key in ('commands_received', 'faults', 'late_steps', 'wall_s', 'real_time_factor'):
+        assert s[key] == node[key], key
