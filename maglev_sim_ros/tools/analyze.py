@@ -225,7 +225,12 @@ class Run:
             rows.append((t, row))
             self._take(rec.topic, msg, t, series, diags)
         self.tables = tabs
-        self.series = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+        self.series = {}
+        for k, v in series.items():
+            try:
+                self.series[k] = np.asarray(v, dtype=float)
+            except ValueError:  # arrays of differing lengths: not the node's; not plotted
+                pass
         self.diagnostics = diags
 
     def _take(self, topic, msg, t, s, diags) -> None:
