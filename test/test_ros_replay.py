@@ -86,7 +86,7 @@ def recording(tmp_path):
     return path, write_fixture(path, n_steps=300)
 
 
-def test_replay_delivers_the_file_in_order_with_its_bytes_and_a_clock(peer, recording):
+def test_replay_delivers_the_file_in_order_with_its_values_and_a_clock(peer, recording):
     path, written = recording
     states = peer.record('magnet_states', JointState, DEEP_RELIABLE)
     accel = peer.record('car_body/accel', AccelStamped, DEEP_RELIABLE)
