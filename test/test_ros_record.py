@@ -70,7 +70,7 @@ def _read_mcap(path):
         for schema, channel, msg in reader.iter_messages(log_time_order=False):
             got.setdefault(channel.topic, []).append(
                 (msg.log_time, msg.publish_time,
-                 deserialize_message(msg.data, TYPES[channel.topic])))
+                 deserialize_message(msg.data, TYPES[channel.topic]), msg.data))
         meta = {r.name: r.metadata for r in reader.iter_metadata()}
     channels = {c.topic: c for c in summary.channels.values()}
     return header, summary, got, channels, meta
@@ -118,11 +118,17 @@ def _wait_for_finished_file(path, timeout=30.0):
 # ---------------------------------------------------------------------------- round trip
 def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
     path = tmp_path / 'run.mcap'
-    got = {t: peer.record(t, ty, RELIABLE if t == '/diagnostics' else qos_profile_sensor_data)
-           for t, ty in TYPES.items() if t not in ('/commands', '/speed_command')}
+    got = {}  # topic -> serialized messages received (raw: cheap enough to keep up)
+    for t, ty in TYPES.items():
+        if t not in ('/commands', '/speed_command'):
+            got[t] = []
+            peer.node.create_subscription(
+                ty, t, got[t].append,
+                RELIABLE if t == '/diagnostics' else qos_profile_sensor_data, raw=True)
     cmd_pub = peer.node.create_publisher(Float64MultiArray, 'commands', COMMAND_BEST_EFFORT)
     speed_pub = peer.node.create_publisher(Float64, 'speed_command', RELIABLE)
-    p = peer.sim(mode='fast', duration=30.0, publish_rate=0.0, diagnostics_period=0.1,
+    # 20 s of sim time, 2-4 s of wall time: long enough for discovery
+    p = peer.sim(mode='fast', duration=20.0, publish_rate=0.0, diagnostics_period=0.1,
                  record=str(path))
     hashes = {}
     k = 0
@@ -132,7 +138,8 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
         k += 1
         if k % 4 == 0:  # refused ones are received (and recorded) too
             cmd_pub.publish(m.make_command([20.0] * (8 if k % 8 else 3)))
-            speed_pub.publish(Float64(data=83.0 if k % 12 else float('nan')))
+            # the speed it runs at (a change would rebuild the operators every step)
+            speed_pub.publish(Float64(data=300.0 / 3.6 if k % 12 else float('nan')))
         if '/magnet_states' not in hashes:
             for info in peer.node.get_publishers_info_by_topic('/magnet_states'):
                 hashes['/magnet_states'] = str(info.topic_type_hash)
@@ -153,23 +160,30 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
         t: n for t, n in expected.items() if n}
     assert summary.statistics.message_count == sum(expected.values())
     assert {ci.compression for ci in summary.chunk_indexes} == {'zstd'}
-    # every message a subscriber received is in the file, equal, at its stamp
-    for topic, msgs in got.items():
-        assert msgs, topic
-        by_stamp = {}
-        for log_time, pub_time, msg in recorded[topic]:
+    # every message a subscriber received is in the file, the same bytes, at its stamp
+    for topic, received in got.items():
+        assert received, (topic, {t: len(v) for t, v in got.items()}, s['wall_s'])
+        in_file = {}
+        for log_time, pub_time, msg, data in recorded[topic]:
             assert log_time == pub_time
             if topic != '/diagnostics':
                 assert log_time == _stamp(topic, msg)
-            by_stamp.setdefault(_stamp(topic, msg), []).append(msg)
-        for msg in msgs:
-            assert msg in by_stamp.get(_stamp(topic, msg), []), (topic, _stamp(topic, msg))
+            in_file[data] = log_time
+        for data in received:
+            # DDS pads a sample to a multiple of 4 bytes: what arrives is the recorded
+            # CDR plus up to 3 bytes
+            assert any(data[:len(data) - k] in in_file for k in range(4)), topic
+    # and equal values: the last magnet states the subscriber decoded
+    last = deserialize_message(got['/magnet_states'][-1], JointState)
+    same = [msg for lt, _, msg, _ in recorded['/magnet_states'] if lt == _stamp('/t', last)]
+    assert len(same) == 1 and list(same[0].position) == list(last.position)
     # received messages are stamped with the sim time at which they were taken
     for topic in ('/commands', '/speed_command'):
-        for log_time, _, _ in recorded.get(topic, []):
-            assert log_time % 1_000_000 == 0 and 0 <= log_time <= 30_000_000_000
+        for log_time, _, _, _ in recorded.get(topic, []):
+            assert log_time % 1_000_000 == 0 and 0 <= log_time <= 20_000_000_000
     # diagnostics say what the recording does
-    last_diag = m.diagnostics_values(got['/diagnostics'][-1])
+    last_diag = m.diagnostics_values(deserialize_message(got['/diagnostics'][-1],
+                                                         DiagnosticArray))
     assert last_diag['recording'] == 'ok' and last_diag['record'] == str(path)
     # schemas, QoS, type hashes
     for topic, c in channels.items():
@@ -201,7 +215,7 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
     assert {t: len(v) for t, v in other.items()} == {
         t: len(v) for t, v in recorded.items() if v}
     stamp, ms = other['/magnet_states'][-1]
-    log_time, _, mine = recorded['/magnet_states'][-1]
+    log_time, _, mine, _ = recorded['/magnet_states'][-1]
     assert stamp == log_time
     assert list(ms.position) == list(mine.position) and list(ms.name) == list(mine.name)
     acc = other['/car_body/accel'][-1][1]
@@ -221,12 +235,12 @@ def test_a_closed_lockstep_loop_records_every_command_it_applied(peer, tmp_path)
     _, _, recorded, _, _ = _read_mcap(path)
     commands = recorded['/commands']
     assert len(commands) == s['commands_received'] == s['recorded']['/commands']
-    states = {lt for lt, _, _ in recorded['/magnet_states']}
-    for log_time, _, msg in commands:
+    states = {lt for lt, _, _, _ in recorded['/magnet_states']}
+    for log_time, _, msg, _ in commands:
         # each command answers the state it was taken for, recorded at that state's stamp
         assert m.command_stamp_ns(msg) == log_time and log_time in states
         assert len(msg.data) == 8
-    assert [lt for lt, _, _ in commands] == [k * 1_000_000 for k in range(500)]
+    assert [lt for lt, _, _, _ in commands] == [k * 1_000_000 for k in range(500)]
 
 
 def test_after_a_reset_the_log_time_goes_on_and_publish_time_restarts(peer, tmp_path):
@@ -246,8 +260,8 @@ def test_after_a_reset_the_log_time_goes_on_and_publish_time_restarts(peer, tmp_
     s = summary_of(out)
     assert s['resets'] == 1 and s['recording'] == 'ok'
     _, _, recorded, _, _ = _read_mcap(path)
-    log = [lt for lt, _, _ in recorded['/clock']]
-    pub = [pt for _, pt, _ in recorded['/clock']]
+    log = [lt for lt, _, _, _ in recorded['/clock']]
+    pub = [pt for _, pt, _, _ in recorded['/clock']]
     assert log == sorted(log) and len(set(log)) == len(log)
     drops = [k for k in range(1, len(pub)) if pub[k] < pub[k - 1]]
     assert len(drops) == 1
@@ -256,7 +270,7 @@ def test_after_a_reset_the_log_time_goes_on_and_publish_time_restarts(peer, tmp_
     assert all(lt - pt == log[k] for lt, pt in zip(log[k:], pub[k:]))
     assert all(lt == pt for lt, pt in zip(log[:k], pub[:k]))
     for topic in ('/magnet_states', '/diagnostics'):
-        times = [lt for lt, _, _ in recorded[topic]]
+        times = [lt for lt, _, _, _ in recorded[topic]]
         assert times == sorted(times), topic
 
 

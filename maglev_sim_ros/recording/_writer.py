@@ -23,7 +23,7 @@ import sys
 
 from mcap.writer import CompressionType, Writer
 
-from .recorder import CHANNEL, FLUSH, FRAME, MESSAGE, METADATA, START
+from .recorder import CHANNEL, FLUSH, FRAME, IDLE_FLUSH, MESSAGE, METADATA, START
 
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
@@ -179,9 +179,8 @@ def main(argv=None) -> int:
     if hasattr(signal, 'SIGXFSZ'):  # over a file size limit: EFBIG, not death
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     session = _Session(int(argv[0]))
-    idle = 0.25
     try:
-        _frames(sys.stdin.fileno(), session, idle)
+        _frames(sys.stdin.fileno(), session, IDLE_FLUSH)
     except Exception as exc:  # a broken stream: keep what was written
         session.fail(exc)
     if session.writer is not None and not session.failed:

@@ -30,12 +30,13 @@ Crash tolerance
 
 Failures
     The constructor raises :class:`FileExistsError` for an existing file unless
-    ``overwrite``; nothing else raises after that. Any other failure (a path that cannot be
-    opened, a missing folder, a full disk, a file size limit, the writer process gone or
-    behind) stops the recording: :attr:`Recorder.status` becomes ``'failed: <reason>'``
-    (once; later writes are dropped, not counted), and the file keeps what was written
-    up to the last complete chunk: the writer truncates a partly written record away, so
-    the streaming reader reads the file to its end.
+    ``overwrite`` (and :class:`ValueError` for an unknown compression; a topic given two
+    types is a :class:`ValueError` too); nothing else raises. Any other failure (a path
+    that cannot be opened, a missing folder, a full disk, a file size limit, the writer
+    process gone or behind) stops the recording: :attr:`Recorder.status` becomes
+    ``'failed: <reason>'`` (once; later writes are dropped, not counted), and the file
+    keeps what was written up to the last complete chunk: the writer truncates a partly
+    written record away, so the streaming reader reads every message it says it kept.
 """
 
 from __future__ import annotations
@@ -157,8 +158,8 @@ class Recorder:
                        f'mcap-python {getattr(mcap, "__version__", "")}')
         self._frame(START, 0, 0, 0, json.dumps({
             'profile': PROFILE, 'library': library, 'compression': compression,
-            'chunk_size': int(chunk_size), 'flush_period_ns': int(flush_period_ns),
-            'idle_flush': IDLE_FLUSH}).encode())
+            'chunk_size': int(chunk_size),
+            'flush_period_ns': int(flush_period_ns)}).encode())
 
     def add_channel(self, topic: str, type_name: str, qos_profiles=(), type_hash=None) -> int:
         """Register ``topic`` (a resolved name such as ``/magnet_states``) with its message
