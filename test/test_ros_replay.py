@@ -310,3 +310,26 @@ def test_a_recording_whose_writer_was_killed_too_is_read_replayed_and_analysed(p
     assert s['recorded']['/magnet_states'] == n_states
     assert s['recording_file']['complete'] is False
     assert s['min_gap_m'] == min(min(x.position) for _, x in rec.decoded(['/magnet_states']))
+
+
+def test_no_publisher_for_a_recorded_topic_without_messages(peer, tmp_path):
+    """A sim recording holds the commands channel even when none were received; replay must
+    not offer an idle commands publisher (a lockstep simulator would take it for a
+    controller)."""
+    from test_analyze import record_sim
+    from maglev_sim_ros.recording.reader import open_recording
+    path = tmp_path / 'run.mcap'
+    record_sim(path, mode='fast', duration=0.05)
+    rec = open_recording(path)
+    assert '/commands' in rec.topics and rec.message_counts.get('/commands', 0) == 0
+    _need(REPLAY)
+    p = subprocess.Popen([str(REPLAY), str(path), '--delay', '20'], env=peer.env,
+                         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    peer.procs.append(p)
+    node = peer.node
+    peer.spin_until(lambda: node.count_publishers('/magnet_states') == 1, 30, 'replay up')
+    peer.spin_for(0.5)
+    assert node.count_publishers('/commands') == 0
+    assert node.count_publishers('/speed_command') == 0
+    assert node.count_publishers('/vehicle_state') == 1

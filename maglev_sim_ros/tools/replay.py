@@ -277,6 +277,9 @@ def main(args=None) -> int:
                 return _fail(f'bad option: --topics: {", ".join(missing)} not in '
                              f'{rec.path.name} (it has {", ".join(sorted(names))})')
             names = [t for t in names if t in wanted]
+        # no publisher for a topic without messages (a recorded subscription such as
+        # commands that received none): an idle publisher would still be matched by peers
+        names = [t for t in names if rec.message_counts.get(t, 0) > 0]
         rec.check_types(names)
     except RecordingError as exc:
         return _fail(str(exc))
