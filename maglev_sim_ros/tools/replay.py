@@ -9,7 +9,9 @@ Each recorded message is published on its recorded topic as the CDR bytes record
 (``publish`` of ``bytes`` is rclpy's ``publish_raw``: no conversion to a message object),
 through a publisher of the recorded type with the recorded QoS (rosbag2's
 ``offered_qos_profiles`` of the channel; when several publishers were recorded with
-different profiles, reliable and transient-local only if all of them were).
+different profiles, reliable and transient-local only if all of them were). A recorded
+topic that holds no message (``commands`` of a run without a controller) gets no
+publisher.
 
 Timing
     Message k is due at ``wall0 + (log_time_k - log_time_0) / R`` (absolute deadlines from
