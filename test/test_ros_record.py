@@ -374,13 +374,14 @@ def test_a_full_disk_stops_the_recording_and_the_run_goes_on(peer, tmp_path):
     out, err = p.communicate(timeout=30)
     assert p.returncode == 0, out + err
     s = summary_of(out)
-    assert s['steps'] == 20000 and s['fault'] == ''
+    assert s['steps'] == 20000 and s['fault'] == '', out + err
     assert s['recording'].startswith('failed: write error: [Errno 27] File too large; '
                                      'the file keeps ')
     lines = [ln for ln in err.splitlines() if 'recording' in ln]
     assert len(lines) == 1 and 'File too large' in lines[0], err
+    # the first diagnostics may come after the failure (discovery under load)
     values = [m.diagnostics_values(d)['recording'] for d in diag]
-    assert values[0] == 'ok' and values[-1] == s['recording']
+    assert values and set(values) <= {'ok', s['recording']} and values[-1] == s['recording']
     assert os.path.getsize(path) <= limit
     msgs, whole = _streaming(path)
     assert not whole
