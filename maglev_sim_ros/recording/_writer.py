@@ -9,7 +9,9 @@ time the writer took (s).
 
 It ignores SIGINT and SIGTERM (it runs in its own session anyway): it ends when its input
 ends, which is also what happens when the recording process dies, and then finishes the
-file. See the recorder's docstring for the flush policy.
+file. See the recorder's docstring for the flush policy. After a read that found less than
+``READ_BURST`` bytes it sleeps ``NAP`` s, so that it reads in bursts and the recording
+process's writes to the pipe wake nobody.
 """
 
 from __future__ import annotations
@@ -20,11 +22,14 @@ import resource
 import select
 import signal
 import sys
+import time
 
 from mcap.writer import CompressionType, Writer
 
 from .recorder import CHANNEL, FLUSH, FRAME, IDLE_FLUSH, MESSAGE, METADATA, START
 
+READ_BURST = 256 * 1024  # a read this large is followed by another at once
+NAP = 0.02  # s to sleep after a smaller read (the pipe holds 1 MiB, ~50 ms at 10x)
 _COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
 
@@ -154,6 +159,11 @@ def _frames(fd: int, session: _Session, idle: float):
         chunk = os.read(fd, 1 << 20)
         if not chunk:
             return
+        if len(chunk) < READ_BURST:
+            # let input gather in the pipe: a writer that waits on the pipe is woken by
+            # every write of the recording process and, on a busy machine, preempts it
+            # there (measured: 0.5 ms per 64 KiB write instead of 0.05 ms)
+            time.sleep(NAP)
         buf += chunk
         at = 0
         while len(buf) - at >= head:
