@@ -346,6 +346,8 @@ def test_an_unwritable_path_fails_the_recording(tmp_path):
     assert r.status == (f"failed: cannot open {tmp_path / 'a_file' / 'run.mcap'}: "
                         'Not a directory')
     assert r.close() == r.status
+    r = Recorder(tmp_path)  # a folder is not an existing file to keep
+    assert r.status == f'failed: cannot open {tmp_path}: Is a directory'
 
 
 def _streaming_messages(path):

@@ -120,6 +120,9 @@ class Recorder:
         self._writer_said = ''  # its last line that is not a status (a traceback's last)
         self.last_stamp_ns = None
         self.writer_cpu_s = None  # CPU time of the writer process (s), known after close()
+        if self.path.is_dir():  # not an existing file to keep: a path that cannot be a file
+            self._fail(f'cannot open {self.path}: Is a directory')
+            return
         flags = os.O_WRONLY | os.O_CREAT | getattr(os, 'O_CLOEXEC', 0)
         flags |= os.O_TRUNC if overwrite else os.O_EXCL
         try:
