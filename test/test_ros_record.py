@@ -322,12 +322,12 @@ def test_after_sigkill_the_file_holds_all_but_the_last_second(peer, tmp_path):
 def test_a_path_in_a_missing_folder_fails_the_recording_not_the_run(peer, tmp_path):
     path = tmp_path / 'no' / 'such' / 'run.mcap'
     diag = peer.record('/diagnostics', DiagnosticArray, RELIABLE)
-    p = peer.sim(duration=2.0, diagnostics_period=0.1, record=str(path))  # realtime
-    peer.spin_until(lambda: p.poll() is not None, 120, 'the run to end')
-    out, err = p.communicate(timeout=30)
-    assert p.returncode == 0, out + err
+    p = peer.sim(diagnostics_period=0.1, record=str(path))  # realtime, until stopped
+    peer.spin_until(lambda: len(diag) >= 3, 60, 'diagnostics')
+    rc, out, err = peer.stop(p, timeout=30)
+    assert rc == 0, out + err
     s = summary_of(out)
-    assert s['steps'] == 2000
+    assert s['steps'] > 0 and s['fault'] == ''
     assert s['recording'] == f'failed: cannot open {path}: No such file or directory'
     lines = [ln for ln in err.splitlines() if 'recording' in ln]
     assert len(lines) == 1 and 'failed: cannot open' in lines[0], err
@@ -358,30 +358,35 @@ def test_a_full_disk_stops_the_recording_and_the_run_goes_on(peer, tmp_path):
     """A file size limit (RLIMIT_FSIZE, SIGXFSZ ignored) makes the writer's write() fail
     with EFBIG as a full disk fails with ENOSPC."""
     path = tmp_path / 'full.mcap'
-    limit = 4 * 1024 * 1024  # above what Fast DDS and the logs write; ~7 s of recording
+    limit = 2 * 1024 * 1024  # above what Fast DDS and the logs write; ~3 s of recording
     diag = peer.record('/diagnostics', DiagnosticArray, RELIABLE)
 
     def limit_size():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    cmd = [str(SIM), '--ros-args', '-p', 'mode:=fast', '-p', 'duration:=20.0', '-p',
-           'diagnostics_period:=0.05', '-p', f'record:={path}']
+    cmd = [str(SIM), '--ros-args', '-p', 'diagnostics_period:=0.1', '-p',
+           f'record:={path}']  # realtime, until stopped
     p = subprocess.Popen(cmd, env=peer.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, preexec_fn=limit_size)
     peer.procs.append(p)
-    peer.spin_until(lambda: p.poll() is not None, 180, 'the run to end')
-    out, err = p.communicate(timeout=30)
-    assert p.returncode == 0, out + err
+
+    def failed():
+        return diag and m.diagnostics_values(diag[-1])['recording'].startswith('failed')
+    peer.spin_until(failed, 120, 'diagnostics saying the recording failed')
+    peer.spin_for(1.0)  # the run goes on
+    rc, out, err = peer.stop(p, timeout=30)
+    assert rc == 0, out + err
     s = summary_of(out)
-    assert s['steps'] == 20000 and s['fault'] == '', out + err
+    assert s['fault'] == '' and s['steps'] * 1_000_000 > m.stamp_to_ns(diag[-1].header.stamp)
     assert s['recording'].startswith('failed: write error: [Errno 27] File too large; '
                                      'the file keeps ')
     lines = [ln for ln in err.splitlines() if 'recording' in ln]
     assert len(lines) == 1 and 'File too large' in lines[0], err
-    # the first diagnostics may come after the failure (discovery under load)
     values = [m.diagnostics_values(d)['recording'] for d in diag]
-    assert values and set(values) <= {'ok', s['recording']} and values[-1] == s['recording']
+    assert set(values) <= {'ok', s['recording']} and values[-1] == s['recording']
+    assert m.diagnostics_values(diag[-1])['steps'] != m.diagnostics_values(
+        [d for d in diag if m.diagnostics_values(d)['recording'] != 'ok'][0])['steps']
     assert os.path.getsize(path) <= limit
     msgs, whole = _streaming(path)
     assert not whole
