@@ -15,6 +15,10 @@ def test_held_domains_are_distinct_in_range_and_not_given_to_another_process():
                             check=True, timeout=60).stdout.split()
     assert len(set(theirs)) == 20 and not mine & {int(d) for d in theirs}
     release_domains()
-    # given back: all 100 can be held again by this process
-    again = {held_domain() for _ in range(100)}
-    assert again == set(range(1, 101))
+    # given back: another process can now hold each of them (it could not before)
+    code = ('import sys\n'
+            'from domain_coordinator import domain_id\n'
+            'for d in map(int, sys.argv[1:]):\n'
+            '    with domain_id(lambda d=d: d) as got:\n'
+            '        assert got == d\n')
+    subprocess.run([sys.executable, '-c', code, *map(str, mine)], check=True, timeout=60)
