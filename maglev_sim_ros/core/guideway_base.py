@@ -87,6 +87,19 @@ class GuidewayModel(abc.ABC):
 
     #: number of generalised coordinates
     n_dof: int
+    #: car-body position (m) of the last :meth:`set_motion` (None before the first)
+    s: float | None = None
+    #: True if :meth:`banded_matrices` never change with the motion (the land-fixed
+    #: model): callers may then factorise once and :meth:`band_parts` is converted once
+    matrices_constant: bool = False
+    #: True if the model offers the momentum-form scheme's ``use_momentum_form``,
+    #: ``gyro_matrix``, ``remap_momentum_state`` and ``rows_at_position`` (the moving frame)
+    supports_momentum_form: bool = False
+    #: :meth:`remap_state` may run its plan in the compiled kernel (set by the stepper
+    #: when it runs the compiled step; a model without remap ignores it)
+    compiled_remap: bool = False
+    _rows_cache = None
+    _band_parts_memo = None
 
     def _set_girder(self, params) -> None:
         """Keep the girder data of :class:`~maglev_sim_ros.core.params.GuidewayParams` both
@@ -133,9 +146,9 @@ class GuidewayModel(abc.ABC):
         (``matrices_constant``); the moving frame returns its mesh templates and
         per-configuration corrections.
         """
-        if not getattr(self, 'matrices_constant', False):
+        if not self.matrices_constant:
             return BandParts.of_bands(*self.banded_matrices())
-        memo = getattr(self, '_band_parts_memo', None)
+        memo = self._band_parts_memo
         if memo is None:
             memo = self._band_parts_memo = BandParts.of_bands(*self.banded_matrices())
         return memo
@@ -153,8 +166,8 @@ class GuidewayModel(abc.ABC):
         The cache is keyed on the position ``s`` set by :meth:`set_motion` and the offsets.
         """
         offsets = np.asarray(offsets, dtype=float)
-        key = (getattr(self, 's', None), offsets.tobytes())
-        cache = getattr(self, '_rows_cache', None)
+        key = (self.s, offsets.tobytes())
+        cache = self._rows_cache
         if cache is None or cache[0] != key:
             cache = (key, self.shape_rows(offsets))
             self._rows_cache = cache
