@@ -247,10 +247,6 @@ class MovingFrameGuideway(PointEvaluation, GuidewayModel):
     _xi = property(lambda self: self._kin.xi)
     _jmin = property(lambda self: self._kin.j_min)
 
-    def _xi_at(self, s):
-        """Place of the joints in their current patches when the car body is at ``s`` (m)."""
-        return self._kin.xi - (float(s) - self.s) / self.h
-
     def configuration_key(self):
         """What the matrices and rows depend on: the supports' phase in the mesh, V and A.
 

@@ -4,7 +4,7 @@ One job: the rows ``(idx, vals)`` of points of the mesh (value, material rate, t
 points fixed in the mesh, at another position in the same layout) and what they give
 (deflections in m, down +, and velocities in m/s). A mixin of
 :class:`~maglev_sim_ros.core.mem.MovingFrameGuideway`: it reads the model's constants
-(``x0``, ``xN``, ``h``, ``L``, ...), :attr:`layout`, :attr:`kinematics`, ``s`` and ``V``;
+(``x0``, ``xN``, ``h``, ``L``, ...), ``geometry``, ``layout``, ``kinematics``, ``s``, ``V``;
 the rows themselves are :func:`~maglev_sim_ros.core.mem_layout.frame_rows`.
 """
 
@@ -43,8 +43,8 @@ class PointEvaluation:
     def _rows_of(self, x, element_function, patch_function, xi=None):
         """Rows of ``element_function`` on the mesh plus the enrichment's ``patch_function``
         (the joints at ``xi`` in their patches, default where they are now)."""
-        return frame_rows(self.geometry, self._layout, x, element_function, patch_function,
-                          self._kin.xi if xi is None else xi)
+        return frame_rows(self.geometry, self.layout, x, element_function, patch_function,
+                          self.kinematics.xi if xi is None else xi)
 
     def rate_rows(self, offsets):
         """Rows of the rate (m/s) of the deflection under points fixed in the mesh.
@@ -65,6 +65,10 @@ class PointEvaluation:
     def shape_rows(self, offsets):
         """Rows at the points ``x = offsets`` (m) of the moving frame (fixed in the mesh)."""
         return self.rows_at_x(offsets)
+
+    def _xi_at(self, s):
+        """Place of the joints in their current patches when the car body is at ``s`` (m)."""
+        return self.kinematics.xi - (float(s) - self.s) / self.h
 
     def rows_at_position(self, offsets, s):
         """:meth:`shape_rows` in the current layout, the joints where they are when the car
@@ -145,6 +149,6 @@ class PointEvaluation:
         k = np.arange(1, self.n_free + 1)
         w[k] = u[self.w_idx[k]]
         if self.has_joints:
-            psi0 = patch_functions(np.array([0.0]), self._xi, self.h)['psi'][0]
+            psi0 = patch_functions(np.array([0.0]), self.kinematics.xi, self.h)['psi'][0]
             w[self.joint_nodes] += psi0 * u[self.r_idx]
         return self.node_x + self.s, w
