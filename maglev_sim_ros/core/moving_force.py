@@ -155,18 +155,7 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
                              'Newmark beta, gamma, not both')
         coef = GeneralizedAlphaCoefficients(dt, rho_inf)
     kl, ku, n = model.kl, model.ku, model.n_dof
-    probes: Mapping[str, Callable] = {}
-    names: Sequence[str] = ()
-    if isinstance(record, Mapping):
-        probes = record
-    else:
-        names = tuple(r for r in record if isinstance(r, str))
-        for r in record:
-            if isinstance(r, Mapping):
-                probes = {**probes, **r}
-    unknown = set(names) - {'midspan', 'under_forces'}
-    if unknown:
-        raise ValueError(f'run_moving_forces: unknown record item(s) {sorted(unknown)}')
+    names, probes = _record_items(record)
 
     res = MovingForceResult(t=t, s=s, V=V, A=A, dt=float(dt))
     if 'midspan' in names:

@@ -229,12 +229,7 @@ class Recorder:
                             len(data))
         batch += data
         self._counts[channel_id - 1] += 1
-        self.last_stamp_ns = stamp_ns
-        if self._sent_stamp is None:
-            self._sent_stamp = stamp_ns
-        if len(batch) >= self._send_at or stamp_ns - self._sent_stamp >= SEND_PERIOD_NS:
-            self._sent_stamp = stamp_ns
-            self._send()
+        self._appended(stamp_ns)
         return True
 
     def write_many(self, items, stamp_ns: int, publish_time_ns: int | None = None) -> bool:
@@ -250,13 +245,19 @@ class Recorder:
             batch += pack(MESSAGE, cid, stamp_ns, pub, len(data))
             batch += data
             counts[cid - 1] += 1
+        self._appended(stamp_ns)
+        return True
+
+    def _appended(self, stamp_ns: int) -> None:
+        """After messages stamped ``stamp_ns`` joined the batch: send it when it is large
+        enough or ``SEND_PERIOD_NS`` of stamp time old."""
         self.last_stamp_ns = stamp_ns
         if self._sent_stamp is None:
             self._sent_stamp = stamp_ns
-        if len(batch) >= self._send_at or stamp_ns - self._sent_stamp >= SEND_PERIOD_NS:
+        if (len(self._batch) >= self._send_at
+                or stamp_ns - self._sent_stamp >= SEND_PERIOD_NS):
             self._sent_stamp = stamp_ns
             self._send()
-        return True
 
     def _frame(self, kind, cid, t1, t2, payload) -> None:
         if self._status != 'ok':
