@@ -60,6 +60,9 @@ class _File:
 
 
 class _Session:
+    """One recording: the frames read from the recorder's pipe, turned into the ``mcap``
+    writer's calls on the output file."""
+
     def __init__(self, fd: int):
         self.file = _File(fd)
         self.writer = None

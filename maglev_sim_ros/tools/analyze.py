@@ -75,7 +75,6 @@ one line on stderr, exit 2.
 
 from __future__ import annotations
 
-import argparse
 import collections
 import csv
 import hashlib
@@ -88,6 +87,7 @@ import sys
 import numpy as np
 
 from ..recording.reader import open_recording, recover, RecordingError
+from .cli import BadOption, OneLineParser
 
 EXIT_BAD_INPUT = 2
 COMFORT_LIMIT = 0.6  # m/s^2: the car-body acceleration limit drawn on the plots
@@ -101,15 +101,6 @@ COUNTERS = ('commands_received', 'commands_rejected', 'commands_clamped', 'comma
 LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 #: the topics the node receives (recorded when taken), by their last name component
 RECEIVED = ('commands', 'speed_command')
-
-
-class _BadOption(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise _BadOption(message)
 
 
 # ---------------------------------------------------------------------------- flattening
@@ -575,7 +566,7 @@ def analyze(paths, out, notes=None) -> list:
 def main(args=None) -> int:
     """Entry point of ``analyze``."""
     argv = list(sys.argv[1:] if args is None else args)
-    p = _Parser(prog='analyze', description='Plots, CSVs and a summary of recordings.')
+    p = OneLineParser(prog='analyze', description='Plots, CSVs and a summary of recordings.')
     p.add_argument('files', nargs='+', help='recordings (.mcap)')
     p.add_argument('--out', help='output folder (created)')
     p.add_argument('--recover', metavar='FIXED', help='first rewrite a recording cut short '
@@ -583,10 +574,10 @@ def main(args=None) -> int:
     try:
         opts = p.parse_args(argv)
         if opts.out is None and opts.recover is None:
-            raise _BadOption('--out DIR is required (or --recover FIXED)')
+            raise BadOption('--out DIR is required (or --recover FIXED)')
         if opts.recover is not None and len(opts.files) != 1:
-            raise _BadOption('--recover takes exactly one recording')
-    except _BadOption as exc:
+            raise BadOption('--recover takes exactly one recording')
+    except BadOption as exc:
         print(f'analyze: bad option: {exc}', file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
     files = opts.files

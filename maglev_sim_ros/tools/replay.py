@@ -62,6 +62,7 @@ import sys
 import time
 
 from ..recording.reader import open_recording, RecordingError
+from .cli import BadOption, OneLineParser
 
 EXIT_BAD_INPUT = 2
 NODE_NAME = 'maglev_replay'
@@ -69,15 +70,6 @@ ACK_TIMEOUT = 5.0  # s: longest wait at the end for reliable subscribers' acknow
 BACKLOG_ACK_TIMEOUT = 1.0  # s: longest wait for acknowledgements while replaying
 LINGER = 0.2  # s: after the last message, for best-effort delivery
 CLOCK_TOPIC = '/clock'
-
-
-class _BadOption(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, not argparse's usage block
-        raise _BadOption(message)
 
 
 def _rate(text: str) -> float:
@@ -103,8 +95,8 @@ def _seconds(text: str) -> float:
 
 def make_parser() -> argparse.ArgumentParser:
     """The command line of ``replay`` (without the ``--ros-args`` part)."""
-    p = _Parser(prog='replay', description='Publish the messages of a recording (MCAP) on '
-                'their topics at their recorded timing.')
+    p = OneLineParser(prog='replay', description='Publish the messages of a recording (MCAP) '
+                      'on their topics at their recorded timing.')
     p.add_argument('file', help='the recording (.mcap)')
     p.add_argument('--rate', type=_rate, default=1.0,
                    help='speed factor on the recorded timing; 0 or inf: as fast as possible')
@@ -267,7 +259,7 @@ def main(args=None) -> int:
         return _fail(f'bad option: {exc}')
     try:
         opts = make_parser().parse_args(user)
-    except _BadOption as exc:
+    except BadOption as exc:
         return _fail(f'bad option: {exc}')
     try:
         rec = open_recording(opts.file)
