@@ -527,3 +527,17 @@ def test_pause_step_resume_and_reset_services(peer):
                     'running again')
     assert peer.call('reset').success
     peer.spin_until(lambda: m.stamp_to_ns(clock[-1].clock) < 50_000_000, 10, 'time reset')
+
+
+# ---------------------------------------------------------------------------- realtime
+def test_a_realtime_run_summarises_its_lateness_in_bounded_memory(peer):
+    p = peer.sim(duration=0.5)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, out + err
+    s = summary_of(out)
+    assert s['steps'] == 500 and s['mode'] == 'realtime'
+    # the histogram's p99 (0.01 ms bins) lies between 0 and the maximum lateness; the drift
+    # is the last step's lateness, also at most the maximum
+    assert 0.0 <= s['p99_lateness_ms'] <= s['max_lateness_ms'] + 1e-9, s
+    assert math.isfinite(s['drift_ms']) and s['drift_ms'] <= s['max_lateness_ms'] + 1e-9, s
+

@@ -56,6 +56,7 @@ from ..recording.recorder import package_version, Recorder
 from . import messages as m
 from .fast_wait import SubscriptionWaiter
 from .params import check_runtime_change, SIM_PARAMETERS, settings_from_values
+from .run_logic import LatenessStats
 
 NODE_NAME = 'maglev_sim'
 HOUSEKEEPING_PERIOD = 0.05  # s of wall time between service/parameter processing
@@ -162,8 +163,8 @@ class MaglevSimNode(Node):
             'divergence_events', 'faults', 'late_steps', 'currents_clipped', 'resets'))
         self._max_lateness = 0.0
         self._max_command_wait = 0.0  # lockstep: longest wait for a step's answer (s)
-        self._lateness = []  # realtime: lateness of each step (s), for the benchmark
-        self._keep_lateness = False
+        # realtime: lateness of each step (s) in a fixed histogram (bounded memory)
+        self._lateness = LatenessStats() if st.mode == 'realtime' else None
         self._paused = False
         self._fault = ''
         self._pause_reason = ''
@@ -796,8 +797,7 @@ class MaglevSimNode(Node):
                 self._drain()
                 now = time.perf_counter()
                 lateness = now - deadline
-                if self._keep_lateness:
-                    self._lateness.append(lateness)
+                self._lateness.add(lateness)
                 self._max_lateness = max(self._max_lateness, lateness)
                 if lateness > dt:
                     self.counters['late_steps'] += 1
@@ -833,10 +833,10 @@ class MaglevSimNode(Node):
         out.update(self.counters)
         out['published'] = {self._topic_names[k]: n for k, n in self._published.items()}
         out.update(self.recording_summary())
-        if self._lateness:
-            lat = np.asarray(self._lateness)
-            out['p99_lateness_ms'] = float(np.percentile(lat, 99) * 1e3)
-            out['drift_ms'] = float(lat[-1] * 1e3)
+        lat = self._lateness
+        if lat is not None and lat.count:
+            out['p99_lateness_ms'] = lat.percentile(99.0) * 1e3
+            out['drift_ms'] = lat.last * 1e3
         return out
 
 
@@ -889,7 +889,6 @@ def main(args=None) -> int:
             return _bad_parameter(str(exc))
         except ParameterException as exc:  # rclpy: wrong type, out of the declared range
             return _bad_parameter(str(exc).replace('\n', ' '))
-        node._keep_lateness = node.settings.mode == 'realtime'
         try:
             node.run()
         except (KeyboardInterrupt, ExternalShutdownException):
