@@ -541,3 +541,17 @@ def test_a_realtime_run_summarises_its_lateness_in_bounded_memory(peer):
     assert 0.0 <= s['p99_lateness_ms'] <= s['max_lateness_ms'] + 1e-9, s
     assert math.isfinite(s['drift_ms']) and s['drift_ms'] <= s['max_lateness_ms'] + 1e-9, s
 
+
+@pytest.mark.parametrize('publish_rate, every', [(250.0, 4)])
+def test_lockstep_below_the_step_rate_holds_the_command_over_unpublished_steps(
+        peer, publish_rate, every):
+    # the controller answers each published state; the steps in between hold its currents
+    s = _lockstep_run(peer, 0.2, sim_args=('-p', f'publish_rate:={publish_rate}'))
+    why = json.dumps(s)
+    assert s['steps'] == 200 and s['fault'] == '', why
+    assert s['command_timeouts'] == 0 and s['commands_stale'] == 0, why
+    # states at steps 0, 4, ..., 196 were answered before the next step (the answer to
+    # step 200's may arrive before the node ends)
+    assert 200 // every <= s['commands_received'] <= 200 // every + 1, why
+    assert s['published']['/magnet_states'] == 200 // every + 1, why
+    assert 0.008 < s['min_gap_m'] < 0.010 < s['max_gap_m'] < 0.012, why

@@ -174,7 +174,9 @@ class MaglevSimNode(Node):
         self._last_cmd = None  # last valid external currents (A)
         self._last_cmd_wall = None
         self._lockstep_answer = None
-        self._pending_ns = 0
+        self._pending_ns = 0  # lockstep: stamp of the last published state (answer awaited)
+        self._answer_due = False  # lockstep: the state at the current step was published
+        self._held = None  # lockstep: the currents of the last answered step, held meanwhile
         self._timed_out = False
         self._target_speed = st.speed
         self._peak_acc = 0.0
@@ -298,11 +300,13 @@ class MaglevSimNode(Node):
                                else self._rec_state[:sent],
                                stamp_ns + self._rec_offset_ns, stamp_ns)
         self._pending_ns = stamp_ns
+        self._answer_due = True  # lockstep: the next step waits for the answer to this state
 
     def _publish_clock(self) -> None:
         stamp_ns = self._stamp_ns()
         self.emit('clock', self.wire.fill_clock(stamp_ns), stamp_ns)
-        self._pending_ns = stamp_ns
+        # an unpublished step: no answer is due, the pending stamp stays the last published
+        self._answer_due = False
 
     def _publish_diagnostics(self) -> None:
         now = time.perf_counter()
@@ -632,6 +636,7 @@ class MaglevSimNode(Node):
         self._speed_now = self.stepper.out.speed
         self._target_speed = self._speed_now
         self._lockstep_answer = None
+        self._held = None
         self._timed_out = False
         self._last_cmd_wall = None
         self._run_wall0 = time.perf_counter()
@@ -780,11 +785,14 @@ class MaglevSimNode(Node):
                 self._single_steps -= 1
                 once = True
             if st.mode == 'lockstep':
-                try:
-                    currents = self._await_lockstep_command()
-                except _Paused:
-                    self._single_steps += once
-                    continue
+                if self._answer_due:
+                    try:
+                        self._held = self._await_lockstep_command()
+                    except _Paused:
+                        self._single_steps += once
+                        continue
+                # unpublished steps (publish_rate below the step rate) hold the currents
+                currents = self._held
             elif st.mode == 'realtime':
                 deadline = self._anchor_wall + (self._steps_total - self._anchor_step + 1) * dt
                 if deadline > self._next_housekeeping:
