@@ -19,7 +19,7 @@ maglev_sim:
     lockstep_timeout: 5.0           # s (wall clock) lockstep waits for each step's answer
     on_command_timeout: internal    # internal | hold | stop
     current_limits: [0.0, 100.0]    # (ro) A [i_min, i_max]; commands outside are clamped
-    on_fault: stop                  # stop | reset  (contact or diverging state)
+    on_fault: ""                    # stop | reset | exit (code 3) | "" = exit if duration > 0, else stop
     max_gap: 0.05                   # m; a larger gap is a diverging state
     diagnostics_period: 1.0         # s between /diagnostics messages
     record: ""                      # (ro) MCAP file to record to (rosbag2 form); "" = no recording

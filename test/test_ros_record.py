@@ -243,6 +243,34 @@ def test_a_closed_lockstep_loop_records_every_command_it_applied(peer, tmp_path)
     assert [lt for lt, _, _, _ in commands] == [k * 1_000_000 for k in range(500)]
 
 
+def test_a_bounded_run_that_faults_exits_3_with_its_recording_finished(peer, tmp_path):
+    # on_fault '' in a bounded run is 'exit': a controller that pulls every magnet into the
+    # guideway ends the run at the contact instead of pausing it forever
+    path = tmp_path / 'fault.mcap'
+    pub = peer.node.create_publisher(Float64MultiArray, 'commands', RELIABLE)
+    peer.node.create_subscription(
+        JointState, 'magnet_states',
+        lambda msg: pub.publish(m.make_command([100.0] * 8, m.stamp_to_ns(msg.header.stamp))),
+        RELIABLE)
+    peer.record('magnet_feedback', JointState, RELIABLE)
+    p = peer.sim(mode='lockstep', controller='external', duration=5.0, record=str(path))
+    end = time.monotonic() + 120
+    while p.poll() is None and time.monotonic() < end:  # the test side answers meanwhile
+        peer.spin_for(0.1)
+    out, err = p.communicate(timeout=10)
+    assert p.returncode == 3, out + err
+    s = summary_of(out)
+    assert s['fault'].startswith('contact') and s['contact_events'] == 1, s
+    assert 0 < s['steps'] < 5000, s
+    assert f"exit code 3): {s['fault']}" in err
+    assert s['recording'] == 'ok', s
+    _, summary, recorded, _, _ = _read_mcap(path)  # closed: summary section and statistics
+    assert summary.statistics.message_count == sum(s['recorded'].values())
+    assert len(recorded['/magnet_states']) == s['steps'] + 1  # step 0 and every good step
+    last = deserialize_message(recorded['/diagnostics'][-1][3], DiagnosticArray)
+    assert m.diagnostics_values(last)['fault'] == s['fault']
+
+
 def test_after_a_reset_the_log_time_goes_on_and_publish_time_restarts(peer, tmp_path):
     """Sim time restarts at 0 on reset; a file read in log-time order must not interleave
     the two runs, so log_time continues and publish_time (the stamp) restarts."""

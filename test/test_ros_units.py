@@ -69,6 +69,15 @@ def test_runtime_changes_are_checked_and_structural_ones_refused():
     assert {'mode', 'dt', 'solver', 'scenario', 'current_limits', 'duration'} <= read_only
 
 
+def test_the_default_fault_policy_is_exit_for_a_bounded_run_and_stop_otherwise():
+    assert settings_from_values({'duration': 2.0}).on_fault == 'exit'
+    assert settings_from_values({}).on_fault == 'stop'
+    assert settings_from_values({'duration': 2.0, 'on_fault': 'stop'}).on_fault == 'stop'
+    assert settings_from_values({'on_fault': 'exit'}).on_fault == 'exit'
+    with pytest.raises(ParameterError, match="on_fault: must be one of stop, reset, exit"):
+        settings_from_values({'on_fault': 'halt'})
+
+
 def test_the_params_file_lists_every_parameter_at_its_default():
     import yaml
     from pathlib import Path

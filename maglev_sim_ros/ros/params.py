@@ -24,7 +24,7 @@ from ..core.params import load_scenario, ParameterError, Scenario
 MODES = ('realtime', 'lockstep', 'fast')
 CONTROLLERS = ('internal', 'external')
 TIMEOUT_POLICIES = ('internal', 'hold', 'stop')
-FAULT_POLICIES = ('stop', 'reset')
+FAULT_POLICIES = ('', 'stop', 'reset', 'exit')
 SOLVERS = ('mem', 'fem')
 KERNELS = ('auto', 'numba', 'numpy')
 
@@ -60,6 +60,13 @@ def _choice(choices):
             raise ParameterError(f'{name}: must be one of {", ".join(choices)}, got {v!r}')
         return v
     return check
+
+
+def _fault_choice(name, v):
+    if v not in FAULT_POLICIES:
+        raise ParameterError(f"{name}: must be one of stop, reset, exit or '' (exit if "
+                             f"duration > 0, else stop), got {v!r}")
+    return v
 
 
 def _string(name, v):
@@ -144,9 +151,10 @@ SIM_PARAMETERS = (
                   "simulation", False, _choice(TIMEOUT_POLICIES)),
     ParameterSpec('current_limits', [0.0, 100.0], '[i_min, i_max] coil current limits, A; '
                   'commands outside are clamped', True, _current_limits),
-    ParameterSpec('on_fault', 'stop', "after contact or a diverging state: 'stop' pauses "
-                  "until the reset service, 'reset' restarts from equilibrium", False,
-                  _choice(FAULT_POLICIES)),
+    ParameterSpec('on_fault', '', "after contact or a diverging state: 'stop' pauses "
+                  "until the reset service, 'reset' restarts from equilibrium, 'exit' ends "
+                  "the run with exit code 3; '' (default): 'exit' if duration > 0, else "
+                  "'stop'", False, _fault_choice),
     ParameterSpec('max_gap', 0.05, 'a gap above this is a diverging state (levitation lost), '
                   'm', False, _positive),
     ParameterSpec('diagnostics_period', 1.0, 'wall-clock seconds between /diagnostics '
@@ -218,6 +226,14 @@ def publish_every(publish_rate: float, dt: float, name: str = 'publish_rate') ->
     return k
 
 
+def fault_policy(on_fault: str, duration: float) -> str:
+    """The fault policy in force: ``on_fault``, or for '' (the default) 'exit' in a bounded
+    run (``duration`` > 0 s: a batch run must end) and 'stop' in an open-ended one."""
+    if on_fault:
+        return on_fault
+    return 'exit' if duration > 0.0 else 'stop'
+
+
 def settings_from_values(values: dict) -> SimSettings:
     """Validate the parameter ``values`` (name -> value) and build the core scenario."""
     v = {}
@@ -267,7 +283,8 @@ def settings_from_values(values: dict) -> SimSettings:
         max_acceleration=v['max_acceleration'], dt=v['dt'], publish_every=every,
         command_timeout=v['command_timeout'], lockstep_timeout=v['lockstep_timeout'],
         on_command_timeout=v['on_command_timeout'],
-        current_limits=(i_min, i_max), on_fault=v['on_fault'], max_gap=v['max_gap'],
+        current_limits=(i_min, i_max), on_fault=fault_policy(v['on_fault'], v['duration']),
+        max_gap=v['max_gap'],
         diagnostics_period=v['diagnostics_period'], record=v['record'],
         record_overwrite=v['record_overwrite'])
 

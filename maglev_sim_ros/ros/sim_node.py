@@ -55,7 +55,7 @@ from ..core.stepper import GapClosedError, SimulationError, StepInputError
 from ..recording.recorder import package_version, Recorder
 from . import messages as m
 from .fast_wait import SubscriptionWaiter
-from .params import check_runtime_change, SIM_PARAMETERS, settings_from_values
+from .params import check_runtime_change, fault_policy, SIM_PARAMETERS, settings_from_values
 from .run_logic import LatenessStats
 
 NODE_NAME = 'maglev_sim'
@@ -65,6 +65,7 @@ SPIN_MARGIN = 0.0002  # s: realtime sleeps until this long before a deadline, th
 WARM_UP_WALL = 3.0  # s: realtime's longest warm-up of the core's per-span operator cache
 LOG_THROTTLE = 1.0  # s: each kind of bad input is logged at most once per second
 EXIT_BAD_PARAMETER = 2
+EXIT_FAULT = 3  # on_fault = exit: the run ended at a fault (the summary names it)
 STARTUP_TIMEOUT = 5.0  # s: lockstep's first command may take this long (discovery)
 _KINDS = {float: 'a floating-point number (write 300.0, not 300)', str: 'a string',
           list: 'a list of floating-point numbers', bool: 'true or false', int: 'an integer'}
@@ -167,6 +168,7 @@ class MaglevSimNode(Node):
         self._lateness = LatenessStats() if st.mode == 'realtime' else None
         self._paused = False
         self._fault = ''
+        self.exit_code = 0  # EXIT_FAULT once a fault ends the run (on_fault = exit)
         self._pause_reason = ''
         self._single_steps = 0
         self._reset_requested = False
@@ -508,8 +510,10 @@ class MaglevSimNode(Node):
                 changes['publish_every'] = publish_every(p.value, st.dt)
             elif p.name == 'speed':
                 self._target_speed = float(p.value)
+            elif p.name == 'on_fault':
+                changes['on_fault'] = fault_policy(p.value, st.duration)
             elif p.name in ('controller', 'max_speed', 'max_acceleration', 'command_timeout',
-                            'lockstep_timeout', 'on_command_timeout', 'on_fault', 'max_gap',
+                            'lockstep_timeout', 'on_command_timeout', 'max_gap',
                             'diagnostics_period'):
                 changes[p.name] = p.value
         if changes:
@@ -619,6 +623,10 @@ class MaglevSimNode(Node):
         self.get_logger().error(what, throttle_duration_sec=LOG_THROTTLE)
         if self.settings.on_fault == 'reset':
             self._reset()
+            self._publish_diagnostics()
+        elif self.settings.on_fault == 'exit':
+            self._fault = what
+            self.exit_code = EXIT_FAULT  # the loop ends before the next step
             self._publish_diagnostics()
         else:
             self._fault = what
@@ -776,6 +784,8 @@ class MaglevSimNode(Node):
             if n_end and self.stepper.n_steps >= n_end:
                 self._finished = True
                 break
+            if self.exit_code:
+                break
             once = False
             if self._paused:
                 if self._single_steps == 0:
@@ -914,6 +924,10 @@ def main(args=None) -> int:
             print(f"{NODE_NAME}: recording {summary['recording']}: {n} messages in "
                   f"{summary['record']}", flush=True)
         print(f'{NODE_NAME}: summary {json.dumps(summary)}', flush=True)
+        if node.exit_code:
+            code = node.exit_code
+            print(f"{NODE_NAME}: ended by a fault (on_fault = exit, exit code {code}): "
+                  f"{summary['fault']}", file=sys.stderr, flush=True)
     finally:
         if node is not None:
             node.close_recording()
