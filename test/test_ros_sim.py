@@ -182,6 +182,9 @@ def controller(peer, answer):
     (['-p', 'mode:=lockstep'], "controller: must be 'external' in mode lockstep"),
     (['-p', 'current_limits:=[50.0, 10.0]'], 'current_limits: must satisfy'),
     (['-p', 'dt:=0.003'], 'max_speed: must be <= 100 m/s'),
+    (['-p', 'duraton:=5.0'], 'duraton: not a parameter of maglev_sim; did you mean duration?'),
+    (['-p', 'recod:=run.mcap'], 'recod: not a parameter of maglev_sim; did you mean record?'),
+    (['-p', 'zzz:=1'], 'zzz: not a parameter of maglev_sim'),
 ])
 def test_a_bad_start_up_parameter_exits_2_with_one_line(args, first):
     _need(SIM)
@@ -196,7 +199,9 @@ def test_a_bad_start_up_parameter_exits_2_with_one_line(args, first):
 def test_params_file_in_ros_layout_is_loaded(tmp_path, peer):
     cfg = Path(__file__).resolve().parents[1] / 'config' / 'sim_params.yaml'
     assert cfg.is_file()
-    p = peer.start(SIM, '--params-file', str(cfg), '-p', 'mode:=fast', '-p', 'duration:=0.05')
+    # every entry of the file and rclpy's own use_sim_time are known parameters
+    p = peer.start(SIM, '--params-file', str(cfg), '-p', 'mode:=fast', '-p', 'duration:=0.05',
+                   '-p', 'use_sim_time:=false')
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, out + err
     s = summary_of(out)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import difflib
 import hashlib
 import json
 import math
@@ -111,6 +112,7 @@ class MaglevSimNode(Node):
             except InvalidParameterValueException:
                 lo, hi = spec.range
                 raise ParameterError(f'{spec.name}: must be in [{lo:g}, {hi:g}]') from None
+        self._refuse_unknown_overrides()
         values = {s.name: self.get_parameter(s.name).value for s in SIM_PARAMETERS}
         self.settings = settings_from_values(values)  # ParameterError -> exit code 2
         st = self.settings
@@ -196,6 +198,19 @@ class MaglevSimNode(Node):
         if st.record:
             self._open_recording(values)
         self._start_state()
+
+    def _refuse_unknown_overrides(self) -> None:
+        """A ``-p name:=value`` or params-file entry for a parameter this node does not
+        declare (a misspelling: rclpy itself ignores it) is a start-up error naming the
+        closest declared parameter (ParameterError, exit code 2). rclpy's QoS overrides
+        (``qos_overrides.*``) are left to rclpy."""
+        declared = sorted(self._parameters)
+        for name in sorted(self._parameter_overrides):
+            if name in self._parameters or name.startswith('qos_overrides.'):
+                continue
+            close = difflib.get_close_matches(name, declared, n=1)
+            hint = f'; did you mean {close[0]}?' if close else ''
+            raise ParameterError(f'{name}: not a parameter of {NODE_NAME}{hint}')
 
     # ------------------------------------------------------------------ recording
     def _open_recording(self, values: dict) -> None:
