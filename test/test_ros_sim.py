@@ -462,6 +462,36 @@ def test_bad_speed_commands_are_refused_and_counted(peer):
     finite_msgs(vs)
 
 
+def _set_parameter(peer, name, value):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    cli = peer.node.create_client(SetParameters, '/maglev_sim/set_parameters')
+    peer.spin_until(cli.service_is_ready, 30, 'the set_parameters service')
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+    fut = cli.call_async(req)
+    peer.spin_until(fut.done, 10, 'set_parameters')
+    return fut.result().results[0]
+
+
+def test_max_speed_below_the_target_speed_is_refused_at_run_time(peer):
+    peer.record('diagnostics', DiagnosticArray, RELIABLE)
+    p = peer.sim(mode='fast', publish_rate=100.0, diagnostics_period=0.2)
+    r = _set_parameter(peer, 'max_speed', 50.0)  # the target is 83.3 m/s (300 km/h)
+    assert not r.successful
+    assert r.reason.startswith('max_speed: must be >= the target speed 83.33'), r.reason
+    pub = peer.node.create_publisher(Float64, 'speed_command', RELIABLE)
+    peer.spin_until(lambda: pub.get_subscription_count() > 0, 30, 'speed_command')
+    pub.publish(Float64(data=40.0))
+    peer.wait_diag(lambda d: float(d['target_speed']) == 40.0, 20, 'the new target')
+    r = _set_parameter(peer, 'max_speed', 50.0)  # now above the target: accepted
+    assert r.successful, r.reason
+    pub.publish(Float64(data=60.0))  # above the new limit: refused
+    d = peer.wait_diag(lambda d: d['speed_commands_rejected'] == '1', 20, 'the refusal')
+    assert float(d['target_speed']) == 40.0
+    assert p.poll() is None
+
+
 def test_speed_commands_obey_the_acceleration_limit(peer):
     vs = peer.record('vehicle_state', JointState)
     peer.sim(mode='fast', publish_rate=100.0, max_acceleration=2.0)

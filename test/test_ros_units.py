@@ -65,6 +65,12 @@ def test_runtime_changes_are_checked_and_structural_ones_refused():
     assert "stay 'external'" in check_runtime_change('controller', 'internal', st)
     assert check_runtime_change('publish_rate', 333.0, st).startswith('publish_rate:')
     assert check_runtime_change('use_sim_time', True, st) is None
+    # max_speed below the target speed is refused (83.33 m/s = the default 300 km/h)
+    assert check_runtime_change('max_speed', 100.0, st) is None
+    assert check_runtime_change('max_speed', 80.0, st).startswith(
+        'max_speed: must be >= the target speed 83.33')
+    assert check_runtime_change('max_speed', 80.0, st, target_speed=40.0) is None
+    assert 'target speed 90.0' in check_runtime_change('max_speed', 85.0, st, target_speed=90.0)
     read_only = {p.name for p in SIM_PARAMETERS if p.read_only}
     assert {'mode', 'dt', 'solver', 'scenario', 'current_limits', 'duration'} <= read_only
 

@@ -131,8 +131,8 @@ SIM_PARAMETERS = (
     ParameterSpec('speed', DEFAULT_SPEED, 'initial speed, m/s; a change at run time is a new '
                   'target speed, approached at max_acceleration', False, _non_negative,
                   (0.0, 1000.0)),
-    ParameterSpec('max_speed', 140.0, 'speed commands above this are refused, m/s', False,
-                  _positive),
+    ParameterSpec('max_speed', 140.0, 'speed commands above this are refused, m/s; at run '
+                  'time a value below the target speed is refused', False, _positive),
     ParameterSpec('max_acceleration', 1.0, 'limit on the rate of speed changes, m/s^2',
                   False, _positive),
     ParameterSpec('dt', 0.001, 'physics time step, s', True, _positive, (0.0, 0.1)),
@@ -289,10 +289,14 @@ def settings_from_values(values: dict) -> SimSettings:
         record_overwrite=v['record_overwrite'])
 
 
-def check_runtime_change(name: str, value: Any, settings: SimSettings) -> str | None:
+def check_runtime_change(name: str, value: Any, settings: SimSettings,
+                         target_speed: float | None = None) -> str | None:
     """Why setting ``name`` to ``value`` while running is refused, or ``None`` if it is fine.
 
     Read-only parameters are refused by rclpy itself (their descriptors say so).
+    ``target_speed`` (m/s) is the speed the train is driving to now (the ``speed`` parameter
+    or the last ``speed_command``; default ``settings.speed``): ``max_speed`` below it is
+    refused (lower the speed first), so that the target never exceeds the limit.
     """
     spec = SPECS.get(name)
     if spec is None:
@@ -305,8 +309,10 @@ def check_runtime_change(name: str, value: Any, settings: SimSettings) -> str | 
             return "controller: must stay 'external' in mode lockstep"
         if name == 'speed' and value > settings.max_speed:
             return f'speed: must be <= max_speed = {settings.max_speed!r}, got {value!r}'
-        if name == 'max_speed' and value < settings.speed:
-            return None
+        target = settings.speed if target_speed is None else target_speed
+        if name == 'max_speed' and value < target:
+            return (f'max_speed: must be >= the target speed {target!r} m/s (lower the speed '
+                    f'first), got {value!r}')
         if name == 'publish_rate':
             publish_every(value, settings.dt)
         if name == 'max_gap' and not value > settings.scenario.magnet.h0:

@@ -507,8 +507,12 @@ class MaglevSimNode(Node):
         return response
 
     def _check_parameters(self, params):
+        target = self._target_speed  # a speed set in the same call is the new target
         for p in params:
-            reason = check_runtime_change(p.name, p.value, self.settings)
+            if p.name == 'speed' and isinstance(p.value, float):
+                target = p.value
+        for p in params:
+            reason = check_runtime_change(p.name, p.value, self.settings, target)
             if not reason and p.name == 'max_speed' and p.value > self._speed_limit:
                 reason = (f'max_speed: must be <= {self._speed_limit:g} m/s, the fastest the '
                           f'solver steps at this dt')
