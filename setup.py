@@ -16,9 +16,20 @@ setup(
         ('share/' + package_name + '/config',
             sorted(glob('config/*.yaml')) + sorted(glob('config/*.json'))),
     ],
-    # Runtime dependencies come from package.xml (rosdep/apt on a ROS machine);
-    # the pinned PyPI wheels for a plain venv are in requirements.txt.
-    install_requires=['setuptools'],
+    # The Python packages the code imports, with loose lower bounds, so that `pip install .`
+    # in a user's own environment gives working tools (the versions tested are pinned in
+    # requirements.txt). The ROS packages (rclpy, the message packages) are not on PyPI under
+    # these names: on a ROS machine they, and these, come from package.xml (rosdep/apt).
+    install_requires=[
+        'setuptools',
+        'numpy>=1.24',
+        'scipy>=1.10',
+        'PyYAML>=6.0',
+        'matplotlib>=3.6',
+        'mcap>=1.1',
+        'zstandard>=0.19',
+        'tqdm>=4.60',
+    ],
     zip_safe=True,
     maintainer='maglev_sim_ros maintainers',
     maintainer_email='maglev-sim@example.com',
@@ -30,7 +41,13 @@ setup(
     ],
     description='Maglev vehicle / elevated guideway simulator with ROS 2 nodes.',
     license='Apache-2.0',
-    extras_require={'test': ['pytest']},
+    extras_require={
+        'test': ['pytest'],
+        # sweeps on a Dask cluster (study ... --scheduler tcp://host:port)
+        'cluster': ['dask>=2023.1', 'distributed>=2023.1'],
+        # the step's algebra compiled (core/compiled.py); without it the NumPy path runs
+        'compiled': ['numba>=0.59'],
+    },
     entry_points={
         'console_scripts': [
             'study = maglev_sim_ros.tools.study:main',

@@ -74,6 +74,54 @@ def test_setup_py_agrees_with_package_xml():
     assert (ROOT / 'resource' / PKG).is_file()
 
 
+# top-level imports of the package that are not PyPI distributions of these names: ROS
+# packages (package.xml, rosdep/apt) and the package itself
+NOT_FROM_PYPI = {
+    PKG, 'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'sensor_msgs',
+    'geometry_msgs', 'rosgraph_msgs', 'diagnostic_msgs', 'std_srvs', 'visualization_msgs',
+    'ament_index_python', 'domain_coordinator',
+}
+IMPORT_TO_DIST = {'yaml': 'pyyaml'}
+
+
+def _setup_keywords():
+    tree = ast.parse((ROOT / 'setup.py').read_text())
+    return {kw.arg: ast.literal_eval(kw.value) for node in ast.walk(tree)
+            if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'setup'
+            for kw in node.keywords if kw.arg in ('install_requires', 'extras_require')}
+
+
+def test_setup_py_declares_every_third_party_import_and_the_pins_satisfy_it():
+    from packaging.requirements import Requirement
+    kw = _setup_keywords()
+    required = {Requirement(r).name.lower(): Requirement(r) for r in kw['install_requires']}
+    extras = {Requirement(r).name.lower(): Requirement(r)
+              for reqs in kw['extras_require'].values() for r in reqs}
+    imported = set()
+    for path in (ROOT / PKG).rglob('*.py'):
+        imported |= {root for _, root in _imported_roots(ast.parse(path.read_text()))}
+    third_party = {IMPORT_TO_DIST.get(r, r).lower() for r in imported
+                   if r not in sys.stdlib_module_names and r not in NOT_FROM_PYPI}
+    assert third_party - set(required) - set(extras) == set()
+    # the optional ones are extras: dask/distributed (cluster) and numba (compiled)
+    assert {'distributed', 'dask', 'numba'} <= set(extras)
+    assert {'numpy', 'scipy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard', 'tqdm'} <= set(
+        required)
+    # loose lower bounds that the tested pins of requirements.txt satisfy
+    pins = {}
+    for line in (ROOT / 'requirements.txt').read_text().splitlines():
+        line = line.split('#')[0].strip()
+        if '==' in line:
+            name, version = line.split('==')
+            pins[name.strip().lower()] = version.strip()
+    for name, req in {**required, **extras}.items():
+        if name in ('setuptools', 'pytest'):
+            continue
+        assert name in pins, name
+        assert req.specifier.contains(pins[name]), (req, pins[name])
+        assert not any(s.operator == '==' for s in req.specifier), req
+
+
 def _imported_roots(tree):
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
