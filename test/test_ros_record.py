@@ -34,7 +34,7 @@ from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
 from maglev_sim_ros.recording import schemas  # noqa: E402
 from maglev_sim_ros.ros import messages as m  # noqa: E402
-from maglev_sim_ros.ros.sim_node import COMMAND_BEST_EFFORT, RELIABLE  # noqa: E402
+from maglev_sim_ros.ros.qos import COMMAND_BEST_EFFORT, RELIABLE  # noqa: E402
 from test_ros_sim import _domain_id, GAP_CONTROLLER, Peer, SIM, summary_of  # noqa: E402
 
 pytestmark = pytest.mark.ros

@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from maglev_sim_ros.ros import messages as m  # noqa: E402
 from maglev_sim_ros.ros.isolation import held_domain, interrupt, isolated_env  # noqa: E402
-from maglev_sim_ros.ros.sim_node import RELIABLE  # noqa: E402
+from maglev_sim_ros.ros.qos import RELIABLE  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

@@ -224,3 +224,16 @@ def test_the_documented_topic_table_matches_the_code():
     assert rows['diagnostics'] == 'diagnostic_msgs/DiagnosticArray'
     assert rows['commands'] == 'std_msgs/Float64MultiArray'
     assert rows['speed_command'] == 'std_msgs/Float64'
+
+
+def test_the_qos_profiles_are_the_documented_ones():
+    from rclpy.qos import HistoryPolicy, ReliabilityPolicy
+    from maglev_sim_ros.ros import qos
+    assert qos.state_qos('lockstep') is qos.RELIABLE is qos.command_qos('lockstep')
+    for mode in ('realtime', 'fast'):
+        assert qos.state_qos(mode).reliability == ReliabilityPolicy.BEST_EFFORT
+        assert qos.command_qos(mode) is qos.COMMAND_BEST_EFFORT
+    assert qos.RELIABLE.reliability == ReliabilityPolicy.RELIABLE and qos.RELIABLE.depth == 10
+    assert qos.COMMAND_BEST_EFFORT.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert (qos.CLOCK_QOS.history, qos.CLOCK_QOS.depth) == (HistoryPolicy.KEEP_LAST, 1)
+    assert qos.CLOCK_QOS.reliability == ReliabilityPolicy.BEST_EFFORT

@@ -42,7 +42,7 @@ from std_msgs.msg import Float64MultiArray
 from ..core.params import load_scenario
 from . import messages as m
 from .fast_wait import SubscriptionWaiter
-from .sim_node import RELIABLE
+from .qos import RELIABLE
 
 N = m.N_MAGNETS
 

@@ -43,8 +43,6 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -57,6 +55,7 @@ from ..recording.recorder import package_version, Recorder
 from . import messages as m
 from .fast_wait import SubscriptionWaiter
 from .params import check_runtime_change, fault_policy, SIM_PARAMETERS, settings_from_values
+from .qos import CLOCK_QOS, command_qos, RELIABLE, state_qos
 from .run_logic import LatenessStats
 
 NODE_NAME = 'maglev_sim'
@@ -70,24 +69,6 @@ EXIT_FAULT = 3  # on_fault = exit: the run ended at a fault (the summary names i
 STARTUP_TIMEOUT = 5.0  # s: lockstep's first command may take this long (discovery)
 _KINDS = {float: 'a floating-point number (write 300.0, not 300)', str: 'a string',
           list: 'a list of floating-point numbers', bool: 'true or false', int: 'an integer'}
-
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-COMMAND_BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                                 reliability=ReliabilityPolicy.BEST_EFFORT)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.BEST_EFFORT)
-
-
-def state_qos(mode: str) -> QoSProfile:
-    """QoS of the high-rate state topics: reliable in lockstep, sensor data otherwise."""
-    return RELIABLE if mode == 'lockstep' else qos_profile_sensor_data
-
-
-def command_qos(mode: str) -> QoSProfile:
-    """QoS of the ``commands`` subscription (best effort matches every publisher)."""
-    return RELIABLE if mode == 'lockstep' else COMMAND_BEST_EFFORT
 
 
 class _Paused(Exception):

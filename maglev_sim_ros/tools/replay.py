@@ -150,8 +150,9 @@ class Player:
     """Publishes a :class:`~maglev_sim_ros.recording.reader.Recording` through ``node``."""
 
     def __init__(self, node, rec, topics, rate: float, start: float, clock: bool):
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.qos import ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
+        from ..ros.qos import CLOCK_QOS
         self.node = node
         self.rec = rec
         self.rate = rate
@@ -170,9 +171,7 @@ class Player:
         self._clock_pub = None
         if clock:
             self._clock_msg = Clock()
-            self._clock_pub = node.create_publisher(
-                Clock, CLOCK_TOPIC, QoSProfile(depth=1,
-                                               reliability=ReliabilityPolicy.BEST_EFFORT))
+            self._clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
         self.published = 0
         self.clocks = 0
         self.max_lateness = 0.0
