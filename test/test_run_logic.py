@@ -6,7 +6,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from maglev_sim_ros.ros.run_logic import LatenessStats
+from maglev_sim_ros.ros.run_logic import CommandPolicy, LatenessStats, SpeedRamp
 
 
 def test_lateness_percentile_is_within_one_bin_of_numpy():
@@ -51,3 +51,52 @@ def test_lateness_memory_does_not_grow_with_the_run():
     tracemalloc.stop()
     assert grown < 10_000, grown  # bytes; a list of the values would hold ~800 kB more
     assert stats.percentile(99.0) == 3e-4  # the bin's upper edge, capped at the maximum
+
+
+class FakeClock:
+    """Seconds that pass only when the test says so."""
+
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_speed_ramp_reaches_the_target_at_the_acceleration_limit():
+    ramp = SpeedRamp(80.0)
+    v, dt, a = 83.0, 0.001, 2.0
+    speeds = []
+    while (nxt := ramp.next_speed(v, a, dt)) is not None:
+        speeds.append(nxt)
+        v = nxt
+    # 3 m/s at 2 m/s^2: 1.5 s of 1 ms steps (one more for the rounding of the last one)
+    assert speeds[-1] == 80.0 and 1500 <= len(speeds) <= 1501
+    assert np.allclose(np.diff([83.0] + speeds)[:1499], -a * dt, rtol=0, atol=1e-9)
+    assert np.all(np.diff([83.0] + speeds) < 0)
+    assert ramp.next_speed(80.0, a, dt) is None
+    ramp.target = 80.0005  # within one increment: straight to the target
+    assert ramp.next_speed(80.0, a, dt) == 80.0005
+
+
+def test_command_policy_holds_a_fresh_command_then_applies_the_timeout_policy():
+    clock = FakeClock()
+    pol = CommandPolicy(clock)
+    present = lambda: 'present currents'  # noqa: E731
+    clock.t += 0.05
+    assert pol.currents(0.1, 'internal', present) == (None, False)  # built-in law at start
+    clock.t += 0.06  # 0.11 s without any command: timed out once
+    assert pol.currents(0.1, 'hold', present) == ('present currents', True)
+    assert pol.currents(0.1, 'hold', present) == ('present currents', False)
+    assert pol.timed_out
+    pol.accept('A')
+    clock.t += 0.1  # exactly the timeout: still fresh
+    assert pol.currents(0.1, 'internal', present) == ('A', False) and not pol.timed_out
+    clock.t += 0.001
+    assert pol.currents(0.1, 'internal', present) == (None, True)
+    assert pol.currents(0.1, 'hold', present) == ('A', False)  # the last command held
+    pol.restart()  # reset: as at the start, the last currents kept for hold
+    assert pol.currents(0.1, 'stop', present) == (None, False) and not pol.timed_out
+    clock.t += 0.2
+    assert pol.currents(0.1, 'stop', present) == (None, True)
+    assert pol.answered() == clock.t and not pol.timed_out

@@ -67,3 +67,82 @@ class LatenessStats:
         if i == self.n_bins + 1:
             return self.max
         return min(i * self.bin_width, self.max)
+
+
+class SpeedRamp:
+    """The speed the train drives to (``target``, m/s) and the rate-limited way there.
+
+    :meth:`next_speed` gives the speed of the next step from the current one: the target
+    once it is within ``max_acceleration * dt``, else one such increment towards it; ``None``
+    when the train is at the target (the core keeps its speed).
+    """
+
+    def __init__(self, target: float):
+        self.target = float(target)
+
+    def next_speed(self, v: float, max_acceleration: float, dt: float) -> float | None:
+        """Speed (m/s) for the step after speed ``v`` (m/s), ``max_acceleration`` in m/s^2,
+        ``dt`` in s; ``None`` if ``v`` is the target."""
+        target = self.target
+        if v == target:
+            return None
+        dv = max_acceleration * dt
+        return target if abs(target - v) <= dv else v + math.copysign(dv, target - v)
+
+
+class CommandPolicy:
+    """The external currents to apply, by the command-timeout rules (realtime and fast).
+
+    ``clock`` (s, monotonic; ``time.perf_counter`` in the node, a fake one in tests) dates
+    each accepted command. :meth:`currents` gives, at a step's start: the last command while
+    it is younger than ``timeout``; ``None`` (the built-in law) before the first command
+    until ``timeout`` has passed since :meth:`restart`; afterwards the ``on_command_timeout``
+    policy's currents (:meth:`timeout_currents`). ``timed_out`` is set at the first step
+    past the timeout and cleared by the next fresh command (lockstep shares the flag: after
+    a timeout its steps wait ``command_timeout`` only).
+    """
+
+    def __init__(self, clock):
+        self.clock = clock
+        self.last = None  # last valid external currents (A)
+        self.last_time = None  # clock() when it was accepted
+        self.timed_out = False
+        self.start_time = clock()
+
+    def accept(self, currents) -> None:
+        """A valid command (its currents, A) has arrived now."""
+        self.last = currents
+        self.last_time = self.clock()
+
+    def answered(self) -> float:
+        """Lockstep: the pending step's answer was taken now; returns the clock."""
+        self.last_time = t = self.clock()
+        self.timed_out = False
+        return t
+
+    def restart(self) -> None:
+        """After a reset: the timeout counts from now, as at the start (the last currents
+        stay for ``hold``)."""
+        self.start_time = self.clock()
+        self.last_time = None
+        self.timed_out = False
+
+    def currents(self, timeout: float, policy: str, present):
+        """``(currents, newly_timed_out)`` for a step now; ``present()`` gives the coil
+        currents in use (A), what ``hold`` keeps before any command arrived."""
+        now = self.clock()
+        if self.last_time is not None and now - self.last_time <= timeout:
+            self.timed_out = False
+            return self.last, False
+        if self.last_time is None and now - self.start_time <= timeout:
+            return None, False  # before the first command: the built-in law holds the train
+        newly = not self.timed_out
+        self.timed_out = True
+        return self.timeout_currents(policy, present), newly
+
+    def timeout_currents(self, policy: str, present):
+        """The currents of ``policy`` after a timeout: ``hold`` the last command (or, before
+        any, ``present()``), ``internal`` and ``stop`` ``None`` (the built-in law)."""
+        if policy == 'hold':
+            return self.last if self.last is not None else present()
+        return None

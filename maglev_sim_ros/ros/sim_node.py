@@ -56,7 +56,7 @@ from . import messages as m
 from .fast_wait import SubscriptionWaiter
 from .params import check_runtime_change, fault_policy, SIM_PARAMETERS, settings_from_values
 from .qos import CLOCK_QOS, command_qos, RELIABLE, state_qos
-from .run_logic import LatenessStats
+from .run_logic import CommandPolicy, LatenessStats, SpeedRamp
 
 NODE_NAME = 'maglev_sim'
 HOUSEKEEPING_PERIOD = 0.05  # s of wall time between service/parameter processing
@@ -156,14 +156,12 @@ class MaglevSimNode(Node):
         self._single_steps = 0
         self._reset_requested = False
         self._finished = False
-        self._last_cmd = None  # last valid external currents (A)
-        self._last_cmd_wall = None
+        self._cmd = CommandPolicy(time.perf_counter)  # external currents, timeouts
         self._lockstep_answer = None
         self._pending_ns = 0  # lockstep: stamp of the last published state (answer awaited)
         self._answer_due = False  # lockstep: the state at the current step was published
         self._held = None  # lockstep: the currents of the last answered step, held meanwhile
-        self._timed_out = False
-        self._target_speed = st.speed
+        self._ramp = SpeedRamp(st.speed)  # the target speed and the way there
         self._peak_acc = 0.0
         self._min_gap = math.inf
         self._max_gap_seen = -math.inf
@@ -329,7 +327,7 @@ class MaglevSimNode(Node):
             sim_time=self.stepper.t, steps=self.stepper.n_steps, real_time_factor=rtf,
             max_lateness_ms=self._max_lateness * 1e3,
             max_command_wait_ms=self._max_command_wait * 1e3, speed=self.stepper.V,
-            target_speed=self._target_speed, paused=self._paused, fault=self._fault,
+            target_speed=self._ramp.target, paused=self._paused, fault=self._fault,
             recording=self._rec_status, record=self.settings.record)
         values['wall_s'] = repr(self._wall_elapsed(now))  # every digit: analyze's RTF
         values.update(c)
@@ -418,8 +416,7 @@ class MaglevSimNode(Node):
                             f'{self._pending_ns} ns', throttle_duration_sec=LOG_THROTTLE)
                 return
             self._lockstep_answer = currents
-        self._last_cmd = currents
-        self._last_cmd_wall = time.perf_counter()
+        self._cmd.accept(currents)
 
     def _on_speed_command(self, msg) -> None:
         c = self.counters
@@ -432,7 +429,7 @@ class MaglevSimNode(Node):
                 f'speed command {v!r} m/s refused: must be finite and in [0, {limit}]',
                 throttle_duration_sec=LOG_THROTTLE)
             return
-        self._target_speed = float(v)
+        self._ramp.target = float(v)
 
     def _drain(self) -> None:
         """Take every waiting command without blocking."""
@@ -469,7 +466,7 @@ class MaglevSimNode(Node):
             return response
         self._paused = False
         self._pause_reason = ''
-        self._timed_out = False  # lockstep: the next answer gets the full lockstep_timeout
+        self._cmd.timed_out = False  # lockstep: the next answer gets the full lockstep_timeout
         self._reanchor()
         response.success = True
         response.message = 'running'
@@ -482,13 +479,13 @@ class MaglevSimNode(Node):
                                 f'fault ({self._fault}): call reset')
             return response
         self._single_steps += 1
-        self._timed_out = False
+        self._cmd.timed_out = False
         response.success = True
         response.message = 'one step queued'
         return response
 
     def _check_parameters(self, params):
-        target = self._target_speed  # a speed set in the same call is the new target
+        target = self._ramp.target  # a speed set in the same call is the new target
         for p in params:
             if p.name == 'speed' and isinstance(p.value, float):
                 target = p.value
@@ -509,7 +506,7 @@ class MaglevSimNode(Node):
                 from .params import publish_every
                 changes['publish_every'] = publish_every(p.value, st.dt)
             elif p.name == 'speed':
-                self._target_speed = float(p.value)
+                self._ramp.target = float(p.value)
             elif p.name == 'on_fault':
                 changes['on_fault'] = fault_policy(p.value, st.duration)
             elif p.name in ('controller', 'max_speed', 'max_acceleration', 'command_timeout',
@@ -539,41 +536,24 @@ class MaglevSimNode(Node):
             self._max_gap_seen = gmax
         self._digest.update(out.per_magnet)  # every per-magnet output, read in place
 
-    def _next_speed(self):
-        v, target = self._speed_now, self._target_speed
-        if v == target:
-            return None
-        dv = self.settings.max_acceleration * self.settings.dt
-        return target if abs(target - v) <= dv else v + math.copysign(dv, target - v)
-
     def _currents_for_step(self):
         """Realtime/fast: the currents to use now (None = built-in law), by the policies."""
         st = self.settings
         if st.controller != 'external':
             return None
-        now = time.perf_counter()
-        if self._last_cmd_wall is not None and now - self._last_cmd_wall <= st.command_timeout:
-            self._timed_out = False
-            return self._last_cmd
-        if self._last_cmd_wall is None and now - self._run_wall0 <= st.command_timeout:
-            return None  # before the first command: the built-in law holds the train
-        if not self._timed_out:
-            self._timed_out = True
+        currents, newly_timed_out = self._cmd.currents(
+            st.command_timeout, st.on_command_timeout, self._present_currents)
+        if newly_timed_out:
             self.counters['command_timeouts'] += 1
             self.get_logger().warning(
                 f'no current command for {st.command_timeout} s: on_command_timeout = '
                 f'{st.on_command_timeout}', throttle_duration_sec=LOG_THROTTLE)
             if st.on_command_timeout == 'stop':
                 self._pause('command timeout')
-        return self._timeout_currents()
+        return currents
 
-    def _timeout_currents(self):
-        policy = self.settings.on_command_timeout
-        if policy == 'hold' and self._last_cmd is not None:
-            return self._last_cmd
-        if policy == 'hold':
-            return np.array(self.stepper.out.current)
-        return None
+    def _present_currents(self):
+        return np.array(self.stepper.out.current)
 
     def _pause(self, reason: str) -> None:
         self._paused = True
@@ -581,7 +561,8 @@ class MaglevSimNode(Node):
 
     def _do_step(self, currents) -> bool:
         """One core step and its publication; False if it faulted."""
-        speed = self._next_speed()
+        st = self.settings
+        speed = self._ramp.next_speed(self._speed_now, st.max_acceleration, st.dt)
         try:
             out = self.stepper.step(currents=currents, speed=speed)
         except StepInputError as exc:  # checked before; keep running on the built-in law
@@ -642,12 +623,10 @@ class MaglevSimNode(Node):
         self.counters['resets'] += 1
         self._fault = ''
         self._speed_now = self.stepper.out.speed
-        self._target_speed = self._speed_now
+        self._ramp.target = self._speed_now
         self._lockstep_answer = None
         self._held = None
-        self._timed_out = False
-        self._last_cmd_wall = None
-        self._run_wall0 = time.perf_counter()
+        self._cmd.restart()
         self._track(self.stepper.out)
         self._publish_state(self.stepper.out)
         self._reanchor()
@@ -705,7 +684,7 @@ class MaglevSimNode(Node):
         ``lockstep_timeout``) until an answer for the pending step arrives again.
         """
         st = self.settings
-        timeout = st.command_timeout if self._timed_out else st.lockstep_timeout
+        timeout = st.command_timeout if self._cmd.timed_out else st.lockstep_timeout
         if self._steps_total == 0:  # the first answer also waits for discovery to settle
             timeout = max(timeout, STARTUP_TIMEOUT)
         deadline = time.perf_counter() + timeout
@@ -713,8 +692,7 @@ class MaglevSimNode(Node):
         while True:
             if self._lockstep_answer is not None:
                 currents, self._lockstep_answer = self._lockstep_answer, None
-                self._last_cmd_wall = t = time.perf_counter()
-                self._timed_out = False
+                t = self._cmd.answered()
                 if self._steps_total:  # step 0 also waits for discovery
                     self._max_command_wait = max(self._max_command_wait, t + timeout - deadline)
                 return currents
@@ -736,7 +714,7 @@ class MaglevSimNode(Node):
                 break
             waiter.wait(min(deadline, self._next_housekeeping) - now)
         self.counters['command_timeouts'] += 1
-        self._timed_out = True
+        self._cmd.timed_out = True
         self.get_logger().warning(
             f'lockstep: no command for stamp {self._pending_ns} ns within '
             f'{timeout} s: on_command_timeout = {st.on_command_timeout}',
@@ -744,7 +722,7 @@ class MaglevSimNode(Node):
         if st.on_command_timeout == 'stop':
             self._pause('command timeout')
             raise _Paused()
-        return self._timeout_currents()
+        return self._cmd.timeout_currents(st.on_command_timeout, self._present_currents)
 
     def run(self) -> None:
         """Step until the duration is reached or ROS shuts down (SIGINT, SIGTERM)."""
@@ -768,7 +746,7 @@ class MaglevSimNode(Node):
             self._warm_up()
         self._publish_state(self.stepper.out)
         self._publish_diagnostics()
-        self._run_wall0 = time.perf_counter()
+        self._cmd.start_time = time.perf_counter()  # the first command's timeout counts now
         self._reanchor()
         dt = st.dt
         n_end = st.n_steps
