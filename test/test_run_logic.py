@@ -6,7 +6,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from maglev_sim_ros.ros.run_logic import CommandPolicy, LatenessStats, SpeedRamp
+from maglev_sim_ros.ros.run_logic import (CommandPolicy, LatenessStats, RunStats,
+                                          SpeedRamp)
 
 
 def test_lateness_percentile_is_within_one_bin_of_numpy():
@@ -100,3 +101,25 @@ def test_command_policy_holds_a_fresh_command_then_applies_the_timeout_policy():
     clock.t += 0.2
     assert pol.currents(0.1, 'stop', present) == (None, True)
     assert pol.answered() == clock.t and not pol.timed_out
+
+
+def test_run_stats_keep_the_peaks_and_a_digest_of_every_output():
+    from types import SimpleNamespace
+    steps = [SimpleNamespace(car_body_acceleration=a, gap=np.array(g), per_magnet=np.array(p))
+             for a, g, p in ((0.1, [0.010, 0.011], [1.0, 2.0]),
+                             (-0.4, [0.0095, 0.0102], [1.5, 2.5]),
+                             (0.2, [0.0101, 0.0121], [1.0, 2.0]))]
+    stats = RunStats()
+    for out in steps:
+        stats.track(out)
+    assert stats.peak_acc == 0.4  # the largest magnitude, either sign
+    assert (stats.min_gap, stats.max_gap) == (0.0095, 0.0121)
+    again = RunStats()
+    for out in steps:
+        again.track(out, gmax=float(out.gap.max()))
+    assert again.digest == stats.digest and len(stats.digest) == 16
+    steps[1].per_magnet[0] = np.nextafter(1.5, 2.0)  # one bit of one output differs
+    other = RunStats()
+    for out in steps:
+        other.track(out)
+    assert other.digest != stats.digest

@@ -2,11 +2,14 @@
 
 :class:`LatenessStats` keeps realtime mode's step lateness in a fixed histogram, so that a
 run of any length needs the same memory (a list of every step's lateness grows by ~100 MB
-an hour at 1 kHz).
+an hour at 1 kHz). :class:`CommandPolicy` decides which external currents a step uses
+(freshness, timeouts, hold), :class:`SpeedRamp` the rate-limited approach to the target
+speed, :class:`RunStats` the run's peaks and digest.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -146,3 +149,43 @@ class CommandPolicy:
         if policy == 'hold':
             return self.last if self.last is not None else present()
         return None
+
+
+_min_reduce = np.minimum.reduce  # ndarray.min/max without their Python-level wrappers
+_max_reduce = np.maximum.reduce
+
+
+class RunStats:
+    """The run's peaks and digest, from each step's outputs (SI units).
+
+    :meth:`track` takes a step's outputs (an object with ``car_body_acceleration`` in
+    m/s^2, ``gap`` (m) per magnet and ``per_magnet``, the per-magnet output array) and keeps
+    the peak absolute car-body acceleration, the smallest and largest gap, and a SHA-256
+    over every per-magnet output: equal digests mean bit-identical runs.
+    """
+
+    def __init__(self):
+        self.peak_acc = 0.0
+        self.min_gap = math.inf
+        self.max_gap = -math.inf
+        self._digest = hashlib.sha256()
+
+    def track(self, out, gmax: float | None = None) -> None:
+        """Take in one step's outputs; ``gmax``: their largest gap if already known (m)."""
+        acc = abs(out.car_body_acceleration)
+        if acc > self.peak_acc:
+            self.peak_acc = acc
+        gap = out.gap
+        gmin = float(_min_reduce(gap))
+        if gmin < self.min_gap:
+            self.min_gap = gmin
+        if gmax is None:
+            gmax = float(_max_reduce(gap))
+        if gmax > self.max_gap:
+            self.max_gap = gmax
+        self._digest.update(out.per_magnet)  # every per-magnet output, read in place
+
+    @property
+    def digest(self) -> str:
+        """The first 16 hex digits of the SHA-256 of every per-magnet output so far."""
+        return self._digest.hexdigest()[:16]

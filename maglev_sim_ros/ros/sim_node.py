@@ -30,7 +30,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import difflib
-import hashlib
 import json
 import math
 import sys
@@ -56,7 +55,7 @@ from . import messages as m
 from .fast_wait import SubscriptionWaiter
 from .params import check_runtime_change, fault_policy, SIM_PARAMETERS, settings_from_values
 from .qos import CLOCK_QOS, command_qos, RELIABLE, state_qos
-from .run_logic import CommandPolicy, LatenessStats, SpeedRamp
+from .run_logic import CommandPolicy, LatenessStats, RunStats, SpeedRamp
 
 NODE_NAME = 'maglev_sim'
 HOUSEKEEPING_PERIOD = 0.05  # s of wall time between service/parameter processing
@@ -162,10 +161,7 @@ class MaglevSimNode(Node):
         self._answer_due = False  # lockstep: the state at the current step was published
         self._held = None  # lockstep: the currents of the last answered step, held meanwhile
         self._ramp = SpeedRamp(st.speed)  # the target speed and the way there
-        self._peak_acc = 0.0
-        self._min_gap = math.inf
-        self._max_gap_seen = -math.inf
-        self._digest = hashlib.sha256()
+        self._stats = RunStats()  # peaks and digest of the run's outputs
         self._wall_running = 0.0
         self._steps_total = 0
         self._executor = None
@@ -520,21 +516,7 @@ class MaglevSimNode(Node):
     def _start_state(self) -> None:
         out = self.stepper.out
         self._speed_now = out.speed
-        self._track(out)
-
-    def _track(self, out, gmax: float | None = None) -> None:
-        acc = abs(out.car_body_acceleration)
-        if acc > self._peak_acc:
-            self._peak_acc = acc
-        gap = out.gap
-        gmin = float(_min_reduce(gap))
-        if gmin < self._min_gap:
-            self._min_gap = gmin
-        if gmax is None:
-            gmax = float(_max_reduce(gap))
-        if gmax > self._max_gap_seen:
-            self._max_gap_seen = gmax
-        self._digest.update(out.per_magnet)  # every per-magnet output, read in place
+        self._stats.track(out)
 
     def _currents_for_step(self):
         """Realtime/fast: the currents to use now (None = built-in law), by the policies."""
@@ -592,7 +574,7 @@ class MaglevSimNode(Node):
         self._steps_total += 1
         if out.currents_clipped:
             self.counters['currents_clipped'] += out.currents_clipped
-        self._track(out, gmax)
+        self._stats.track(out, gmax)
         if self.stepper.n_steps % self.settings.publish_every == 0:
             self._publish_state(out)
         else:  # /clock every step, the state topics every publish_every-th
@@ -627,7 +609,7 @@ class MaglevSimNode(Node):
         self._lockstep_answer = None
         self._held = None
         self._cmd.restart()
-        self._track(self.stepper.out)
+        self._stats.track(self.stepper.out)
         self._publish_state(self.stepper.out)
         self._reanchor()
 
@@ -822,10 +804,11 @@ class MaglevSimNode(Node):
             steps=self._steps_total, sim_time_s=sim_time, wall_s=self._wall_running,
             real_time_factor=sim_time / self._wall_running if self._wall_running > 0 else 0.0,
             steps_per_s=self._steps_total / self._wall_running if self._wall_running else 0.0,
-            max_car_body_acceleration_m_s2=self._peak_acc, min_gap_m=self._min_gap,
-            max_gap_m=self._max_gap_seen, max_lateness_ms=self._max_lateness * 1e3,
+            max_car_body_acceleration_m_s2=self._stats.peak_acc,
+            min_gap_m=self._stats.min_gap, max_gap_m=self._stats.max_gap,
+            max_lateness_ms=self._max_lateness * 1e3,
             max_command_wait_ms=self._max_command_wait * 1e3, fault=self._fault,
-            digest=self._digest.hexdigest()[:16])
+            digest=self._stats.digest)
         out.update(self.counters)
         out['published'] = {self._topic_names[k]: n for k, n in self._published.items()}
         out.update(self.recording_summary())
@@ -854,8 +837,7 @@ def _raw_publish(pub):
     return raw
 
 
-_min_reduce = np.minimum.reduce  # ndarray.min/max without their Python-level wrappers
-_max_reduce = np.maximum.reduce
+_max_reduce = np.maximum.reduce  # ndarray.max without its Python-level wrapper
 
 
 def _sleep_until(t: float) -> None:

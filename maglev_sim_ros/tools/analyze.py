@@ -31,7 +31,7 @@ ends).
 
 summary.json
     Under the key names of the ``sim`` node's summary line, computed from the recorded
-    messages with the node's own definitions (``MaglevSimNode._track``):
+    messages with the node's own definitions (``ros.run_logic.RunStats``):
 
     - ``max_car_body_acceleration_m_s2``: the largest ``|car_body/accel linear.z|`` (the
       node tracks ``|car-body acceleration|``; the message's z is up, REP 103, the core's
