@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from maglev_sim_ros.ros import messages as m  # noqa: E402
 from maglev_sim_ros.ros.isolation import held_domain, interrupt, isolated_env  # noqa: E402
-from maglev_sim_ros.ros.sim_node import RELIABLE  # noqa: E402
+from maglev_sim_ros.ros.qos import RELIABLE  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -182,6 +182,9 @@ def controller(peer, answer):
     (['-p', 'mode:=lockstep'], "controller: must be 'external' in mode lockstep"),
     (['-p', 'current_limits:=[50.0, 10.0]'], 'current_limits: must satisfy'),
     (['-p', 'dt:=0.003'], 'max_speed: must be <= 100 m/s'),
+    (['-p', 'duraton:=5.0'], 'duraton: not a parameter of maglev_sim; did you mean duration?'),
+    (['-p', 'recod:=run.mcap'], 'recod: not a parameter of maglev_sim; did you mean record?'),
+    (['-p', 'zzz:=1'], 'zzz: not a parameter of maglev_sim'),
 ])
 def test_a_bad_start_up_parameter_exits_2_with_one_line(args, first):
     _need(SIM)
@@ -196,7 +199,9 @@ def test_a_bad_start_up_parameter_exits_2_with_one_line(args, first):
 def test_params_file_in_ros_layout_is_loaded(tmp_path, peer):
     cfg = Path(__file__).resolve().parents[1] / 'config' / 'sim_params.yaml'
     assert cfg.is_file()
-    p = peer.start(SIM, '--params-file', str(cfg), '-p', 'mode:=fast', '-p', 'duration:=0.05')
+    # every entry of the file and rclpy's own use_sim_time are known parameters
+    p = peer.start(SIM, '--params-file', str(cfg), '-p', 'mode:=fast', '-p', 'duration:=0.05',
+                   '-p', 'use_sim_time:=false')
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, out + err
     s = summary_of(out)
@@ -457,6 +462,36 @@ def test_bad_speed_commands_are_refused_and_counted(peer):
     finite_msgs(vs)
 
 
+def _set_parameter(peer, name, value):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    cli = peer.node.create_client(SetParameters, '/maglev_sim/set_parameters')
+    peer.spin_until(cli.service_is_ready, 30, 'the set_parameters service')
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+    fut = cli.call_async(req)
+    peer.spin_until(fut.done, 10, 'set_parameters')
+    return fut.result().results[0]
+
+
+def test_max_speed_below_the_target_speed_is_refused_at_run_time(peer):
+    peer.record('diagnostics', DiagnosticArray, RELIABLE)
+    p = peer.sim(mode='fast', publish_rate=100.0, diagnostics_period=0.2)
+    r = _set_parameter(peer, 'max_speed', 50.0)  # the target is 83.3 m/s (300 km/h)
+    assert not r.successful
+    assert r.reason.startswith('max_speed: must be >= the target speed 83.33'), r.reason
+    pub = peer.node.create_publisher(Float64, 'speed_command', RELIABLE)
+    peer.spin_until(lambda: pub.get_subscription_count() > 0, 30, 'speed_command')
+    pub.publish(Float64(data=40.0))
+    peer.wait_diag(lambda d: float(d['target_speed']) == 40.0, 20, 'the new target')
+    r = _set_parameter(peer, 'max_speed', 50.0)  # now above the target: accepted
+    assert r.successful, r.reason
+    pub.publish(Float64(data=60.0))  # above the new limit: refused
+    d = peer.wait_diag(lambda d: d['speed_commands_rejected'] == '1', 20, 'the refusal')
+    assert float(d['target_speed']) == 40.0
+    assert p.poll() is None
+
+
 def test_speed_commands_obey_the_acceleration_limit(peer):
     vs = peer.record('vehicle_state', JointState)
     peer.sim(mode='fast', publish_rate=100.0, max_acceleration=2.0)
@@ -527,3 +562,31 @@ def test_pause_step_resume_and_reset_services(peer):
                     'running again')
     assert peer.call('reset').success
     peer.spin_until(lambda: m.stamp_to_ns(clock[-1].clock) < 50_000_000, 10, 'time reset')
+
+
+# ---------------------------------------------------------------------------- realtime
+def test_a_realtime_run_summarises_its_lateness_in_bounded_memory(peer):
+    p = peer.sim(duration=0.5)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, out + err
+    s = summary_of(out)
+    assert s['steps'] == 500 and s['mode'] == 'realtime'
+    # the histogram's p99 (0.01 ms bins) lies between 0 and the maximum lateness; the drift
+    # is the last step's lateness, also at most the maximum
+    assert 0.0 <= s['p99_lateness_ms'] <= s['max_lateness_ms'] + 1e-9, s
+    assert math.isfinite(s['drift_ms']) and s['drift_ms'] <= s['max_lateness_ms'] + 1e-9, s
+
+
+@pytest.mark.parametrize('publish_rate, every', [(250.0, 4)])
+def test_lockstep_below_the_step_rate_holds_the_command_over_unpublished_steps(
+        peer, publish_rate, every):
+    # the controller answers each published state; the steps in between hold its currents
+    s = _lockstep_run(peer, 0.2, sim_args=('-p', f'publish_rate:={publish_rate}'))
+    why = json.dumps(s)
+    assert s['steps'] == 200 and s['fault'] == '', why
+    assert s['command_timeouts'] == 0 and s['commands_stale'] == 0, why
+    # states at steps 0, 4, ..., 196 were answered before the next step (the answer to
+    # step 200's may arrive before the node ends)
+    assert 200 // every <= s['commands_received'] <= 200 // every + 1, why
+    assert s['published']['/magnet_states'] == 200 // every + 1, why
+    assert 0.008 < s['min_gap_m'] < 0.010 < s['max_gap_m'] < 0.012, why

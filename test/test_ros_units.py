@@ -65,8 +65,23 @@ def test_runtime_changes_are_checked_and_structural_ones_refused():
     assert "stay 'external'" in check_runtime_change('controller', 'internal', st)
     assert check_runtime_change('publish_rate', 333.0, st).startswith('publish_rate:')
     assert check_runtime_change('use_sim_time', True, st) is None
+    # max_speed below the target speed is refused (83.33 m/s = the default 300 km/h)
+    assert check_runtime_change('max_speed', 100.0, st) is None
+    assert check_runtime_change('max_speed', 80.0, st).startswith(
+        'max_speed: must be >= the target speed 83.33')
+    assert check_runtime_change('max_speed', 80.0, st, target_speed=40.0) is None
+    assert 'target speed 90.0' in check_runtime_change('max_speed', 85.0, st, target_speed=90.0)
     read_only = {p.name for p in SIM_PARAMETERS if p.read_only}
     assert {'mode', 'dt', 'solver', 'scenario', 'current_limits', 'duration'} <= read_only
+
+
+def test_the_default_fault_policy_is_exit_for_a_bounded_run_and_stop_otherwise():
+    assert settings_from_values({'duration': 2.0}).on_fault == 'exit'
+    assert settings_from_values({}).on_fault == 'stop'
+    assert settings_from_values({'duration': 2.0, 'on_fault': 'stop'}).on_fault == 'stop'
+    assert settings_from_values({'on_fault': 'exit'}).on_fault == 'exit'
+    with pytest.raises(ParameterError, match="on_fault: must be one of stop, reset, exit"):
+        settings_from_values({'on_fault': 'halt'})
 
 
 def test_the_params_file_lists_every_parameter_at_its_default():
@@ -209,3 +224,16 @@ def test_the_documented_topic_table_matches_the_code():
     assert rows['diagnostics'] == 'diagnostic_msgs/DiagnosticArray'
     assert rows['commands'] == 'std_msgs/Float64MultiArray'
     assert rows['speed_command'] == 'std_msgs/Float64'
+
+
+def test_the_qos_profiles_are_the_documented_ones():
+    from rclpy.qos import HistoryPolicy, ReliabilityPolicy
+    from maglev_sim_ros.ros import qos
+    assert qos.state_qos('lockstep') is qos.RELIABLE is qos.command_qos('lockstep')
+    for mode in ('realtime', 'fast'):
+        assert qos.state_qos(mode).reliability == ReliabilityPolicy.BEST_EFFORT
+        assert qos.command_qos(mode) is qos.COMMAND_BEST_EFFORT
+    assert qos.RELIABLE.reliability == ReliabilityPolicy.RELIABLE and qos.RELIABLE.depth == 10
+    assert qos.COMMAND_BEST_EFFORT.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert (qos.CLOCK_QOS.history, qos.CLOCK_QOS.depth) == (HistoryPolicy.KEEP_LAST, 1)
+    assert qos.CLOCK_QOS.reliability == ReliabilityPolicy.BEST_EFFORT

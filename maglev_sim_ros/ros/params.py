@@ -24,7 +24,7 @@ from ..core.params import load_scenario, ParameterError, Scenario
 MODES = ('realtime', 'lockstep', 'fast')
 CONTROLLERS = ('internal', 'external')
 TIMEOUT_POLICIES = ('internal', 'hold', 'stop')
-FAULT_POLICIES = ('stop', 'reset')
+FAULT_POLICIES = ('', 'stop', 'reset', 'exit')
 SOLVERS = ('mem', 'fem')
 KERNELS = ('auto', 'numba', 'numpy')
 
@@ -60,6 +60,13 @@ def _choice(choices):
             raise ParameterError(f'{name}: must be one of {", ".join(choices)}, got {v!r}')
         return v
     return check
+
+
+def _fault_choice(name, v):
+    if v not in FAULT_POLICIES:
+        raise ParameterError(f"{name}: must be one of stop, reset, exit or '' (exit if "
+                             f"duration > 0, else stop), got {v!r}")
+    return v
 
 
 def _string(name, v):
@@ -124,8 +131,8 @@ SIM_PARAMETERS = (
     ParameterSpec('speed', DEFAULT_SPEED, 'initial speed, m/s; a change at run time is a new '
                   'target speed, approached at max_acceleration', False, _non_negative,
                   (0.0, 1000.0)),
-    ParameterSpec('max_speed', 140.0, 'speed commands above this are refused, m/s', False,
-                  _positive),
+    ParameterSpec('max_speed', 140.0, 'speed commands above this are refused, m/s; at run '
+                  'time a value below the target speed is refused', False, _positive),
     ParameterSpec('max_acceleration', 1.0, 'limit on the rate of speed changes, m/s^2',
                   False, _positive),
     ParameterSpec('dt', 0.001, 'physics time step, s', True, _positive, (0.0, 0.1)),
@@ -144,9 +151,10 @@ SIM_PARAMETERS = (
                   "simulation", False, _choice(TIMEOUT_POLICIES)),
     ParameterSpec('current_limits', [0.0, 100.0], '[i_min, i_max] coil current limits, A; '
                   'commands outside are clamped', True, _current_limits),
-    ParameterSpec('on_fault', 'stop', "after contact or a diverging state: 'stop' pauses "
-                  "until the reset service, 'reset' restarts from equilibrium", False,
-                  _choice(FAULT_POLICIES)),
+    ParameterSpec('on_fault', '', "after contact or a diverging state: 'stop' pauses "
+                  "until the reset service, 'reset' restarts from equilibrium, 'exit' ends "
+                  "the run with exit code 3; '' (default): 'exit' if duration > 0, else "
+                  "'stop'", False, _fault_choice),
     ParameterSpec('max_gap', 0.05, 'a gap above this is a diverging state (levitation lost), '
                   'm', False, _positive),
     ParameterSpec('diagnostics_period', 1.0, 'wall-clock seconds between /diagnostics '
@@ -218,6 +226,14 @@ def publish_every(publish_rate: float, dt: float, name: str = 'publish_rate') ->
     return k
 
 
+def fault_policy(on_fault: str, duration: float) -> str:
+    """The fault policy in force: ``on_fault``, or for '' (the default) 'exit' in a bounded
+    run (``duration`` > 0 s: a batch run must end) and 'stop' in an open-ended one."""
+    if on_fault:
+        return on_fault
+    return 'exit' if duration > 0.0 else 'stop'
+
+
 def settings_from_values(values: dict) -> SimSettings:
     """Validate the parameter ``values`` (name -> value) and build the core scenario."""
     v = {}
@@ -267,15 +283,20 @@ def settings_from_values(values: dict) -> SimSettings:
         max_acceleration=v['max_acceleration'], dt=v['dt'], publish_every=every,
         command_timeout=v['command_timeout'], lockstep_timeout=v['lockstep_timeout'],
         on_command_timeout=v['on_command_timeout'],
-        current_limits=(i_min, i_max), on_fault=v['on_fault'], max_gap=v['max_gap'],
+        current_limits=(i_min, i_max), on_fault=fault_policy(v['on_fault'], v['duration']),
+        max_gap=v['max_gap'],
         diagnostics_period=v['diagnostics_period'], record=v['record'],
         record_overwrite=v['record_overwrite'])
 
 
-def check_runtime_change(name: str, value: Any, settings: SimSettings) -> str | None:
+def check_runtime_change(name: str, value: Any, settings: SimSettings,
+                         target_speed: float | None = None) -> str | None:
     """Why setting ``name`` to ``value`` while running is refused, or ``None`` if it is fine.
 
     Read-only parameters are refused by rclpy itself (their descriptors say so).
+    ``target_speed`` (m/s) is the speed the train is driving to now (the ``speed`` parameter
+    or the last ``speed_command``; default ``settings.speed``): ``max_speed`` below it is
+    refused (lower the speed first), so that the target never exceeds the limit.
     """
     spec = SPECS.get(name)
     if spec is None:
@@ -288,8 +309,10 @@ def check_runtime_change(name: str, value: Any, settings: SimSettings) -> str | 
             return "controller: must stay 'external' in mode lockstep"
         if name == 'speed' and value > settings.max_speed:
             return f'speed: must be <= max_speed = {settings.max_speed!r}, got {value!r}'
-        if name == 'max_speed' and value < settings.speed:
-            return None
+        target = settings.speed if target_speed is None else target_speed
+        if name == 'max_speed' and value < target:
+            return (f'max_speed: must be >= the target speed {target!r} m/s (lower the speed '
+                    f'first), got {value!r}')
         if name == 'publish_rate':
             publish_every(value, settings.dt)
         if name == 'max_gap' and not value > settings.scenario.magnet.h0:

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import hashlib
+import difflib
 import json
 import math
 import sys
@@ -42,8 +42,6 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -55,7 +53,9 @@ from ..core.stepper import GapClosedError, SimulationError, StepInputError
 from ..recording.recorder import package_version, Recorder
 from . import messages as m
 from .fast_wait import SubscriptionWaiter
-from .params import check_runtime_change, SIM_PARAMETERS, settings_from_values
+from .params import check_runtime_change, fault_policy, SIM_PARAMETERS, settings_from_values
+from .qos import CLOCK_QOS, command_qos, RELIABLE, state_qos
+from .run_logic import CommandPolicy, LatenessStats, RunStats, SpeedRamp
 
 NODE_NAME = 'maglev_sim'
 HOUSEKEEPING_PERIOD = 0.05  # s of wall time between service/parameter processing
@@ -64,27 +64,10 @@ SPIN_MARGIN = 0.0002  # s: realtime sleeps until this long before a deadline, th
 WARM_UP_WALL = 3.0  # s: realtime's longest warm-up of the core's per-span operator cache
 LOG_THROTTLE = 1.0  # s: each kind of bad input is logged at most once per second
 EXIT_BAD_PARAMETER = 2
+EXIT_FAULT = 3  # on_fault = exit: the run ended at a fault (the summary names it)
 STARTUP_TIMEOUT = 5.0  # s: lockstep's first command may take this long (discovery)
 _KINDS = {float: 'a floating-point number (write 300.0, not 300)', str: 'a string',
           list: 'a list of floating-point numbers', bool: 'true or false', int: 'an integer'}
-
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-COMMAND_BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                                 reliability=ReliabilityPolicy.BEST_EFFORT)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.BEST_EFFORT)
-
-
-def state_qos(mode: str) -> QoSProfile:
-    """QoS of the high-rate state topics: reliable in lockstep, sensor data otherwise."""
-    return RELIABLE if mode == 'lockstep' else qos_profile_sensor_data
-
-
-def command_qos(mode: str) -> QoSProfile:
-    """QoS of the ``commands`` subscription (best effort matches every publisher)."""
-    return RELIABLE if mode == 'lockstep' else COMMAND_BEST_EFFORT
 
 
 class _Paused(Exception):
@@ -109,6 +92,7 @@ class MaglevSimNode(Node):
             except InvalidParameterValueException:
                 lo, hi = spec.range
                 raise ParameterError(f'{spec.name}: must be in [{lo:g}, {hi:g}]') from None
+        self._refuse_unknown_overrides()
         values = {s.name: self.get_parameter(s.name).value for s in SIM_PARAMETERS}
         self.settings = settings_from_values(values)  # ParameterError -> exit code 2
         st = self.settings
@@ -162,24 +146,22 @@ class MaglevSimNode(Node):
             'divergence_events', 'faults', 'late_steps', 'currents_clipped', 'resets'))
         self._max_lateness = 0.0
         self._max_command_wait = 0.0  # lockstep: longest wait for a step's answer (s)
-        self._lateness = []  # realtime: lateness of each step (s), for the benchmark
-        self._keep_lateness = False
+        # realtime: lateness of each step (s) in a fixed histogram (bounded memory)
+        self._lateness = LatenessStats() if st.mode == 'realtime' else None
         self._paused = False
         self._fault = ''
+        self.exit_code = 0  # EXIT_FAULT once a fault ends the run (on_fault = exit)
         self._pause_reason = ''
         self._single_steps = 0
         self._reset_requested = False
         self._finished = False
-        self._last_cmd = None  # last valid external currents (A)
-        self._last_cmd_wall = None
+        self._cmd = CommandPolicy(time.perf_counter)  # external currents, timeouts
         self._lockstep_answer = None
-        self._pending_ns = 0
-        self._timed_out = False
-        self._target_speed = st.speed
-        self._peak_acc = 0.0
-        self._min_gap = math.inf
-        self._max_gap_seen = -math.inf
-        self._digest = hashlib.sha256()
+        self._pending_ns = 0  # lockstep: stamp of the last published state (answer awaited)
+        self._answer_due = False  # lockstep: the state at the current step was published
+        self._held = None  # lockstep: the currents of the last answered step, held meanwhile
+        self._ramp = SpeedRamp(st.speed)  # the target speed and the way there
+        self._stats = RunStats()  # peaks and digest of the run's outputs
         self._wall_running = 0.0
         self._steps_total = 0
         self._executor = None
@@ -191,6 +173,19 @@ class MaglevSimNode(Node):
         if st.record:
             self._open_recording(values)
         self._start_state()
+
+    def _refuse_unknown_overrides(self) -> None:
+        """A ``-p name:=value`` or params-file entry for a parameter this node does not
+        declare (a misspelling: rclpy itself ignores it) is a start-up error naming the
+        closest declared parameter (ParameterError, exit code 2). rclpy's QoS overrides
+        (``qos_overrides.*``) are left to rclpy."""
+        declared = sorted(self._parameters)
+        for name in sorted(self._parameter_overrides):
+            if name in self._parameters or name.startswith('qos_overrides.'):
+                continue
+            close = difflib.get_close_matches(name, declared, n=1)
+            hint = f'; did you mean {close[0]}?' if close else ''
+            raise ParameterError(f'{name}: not a parameter of {NODE_NAME}{hint}')
 
     # ------------------------------------------------------------------ recording
     def _open_recording(self, values: dict) -> None:
@@ -297,11 +292,13 @@ class MaglevSimNode(Node):
                                else self._rec_state[:sent],
                                stamp_ns + self._rec_offset_ns, stamp_ns)
         self._pending_ns = stamp_ns
+        self._answer_due = True  # lockstep: the next step waits for the answer to this state
 
     def _publish_clock(self) -> None:
         stamp_ns = self._stamp_ns()
         self.emit('clock', self.wire.fill_clock(stamp_ns), stamp_ns)
-        self._pending_ns = stamp_ns
+        # an unpublished step: no answer is due, the pending stamp stays the last published
+        self._answer_due = False
 
     def _publish_diagnostics(self) -> None:
         now = time.perf_counter()
@@ -326,7 +323,7 @@ class MaglevSimNode(Node):
             sim_time=self.stepper.t, steps=self.stepper.n_steps, real_time_factor=rtf,
             max_lateness_ms=self._max_lateness * 1e3,
             max_command_wait_ms=self._max_command_wait * 1e3, speed=self.stepper.V,
-            target_speed=self._target_speed, paused=self._paused, fault=self._fault,
+            target_speed=self._ramp.target, paused=self._paused, fault=self._fault,
             recording=self._rec_status, record=self.settings.record)
         values['wall_s'] = repr(self._wall_elapsed(now))  # every digit: analyze's RTF
         values.update(c)
@@ -415,8 +412,7 @@ class MaglevSimNode(Node):
                             f'{self._pending_ns} ns', throttle_duration_sec=LOG_THROTTLE)
                 return
             self._lockstep_answer = currents
-        self._last_cmd = currents
-        self._last_cmd_wall = time.perf_counter()
+        self._cmd.accept(currents)
 
     def _on_speed_command(self, msg) -> None:
         c = self.counters
@@ -429,7 +425,7 @@ class MaglevSimNode(Node):
                 f'speed command {v!r} m/s refused: must be finite and in [0, {limit}]',
                 throttle_duration_sec=LOG_THROTTLE)
             return
-        self._target_speed = float(v)
+        self._ramp.target = float(v)
 
     def _drain(self) -> None:
         """Take every waiting command without blocking."""
@@ -466,7 +462,7 @@ class MaglevSimNode(Node):
             return response
         self._paused = False
         self._pause_reason = ''
-        self._timed_out = False  # lockstep: the next answer gets the full lockstep_timeout
+        self._cmd.timed_out = False  # lockstep: the next answer gets the full lockstep_timeout
         self._reanchor()
         response.success = True
         response.message = 'running'
@@ -479,14 +475,18 @@ class MaglevSimNode(Node):
                                 f'fault ({self._fault}): call reset')
             return response
         self._single_steps += 1
-        self._timed_out = False
+        self._cmd.timed_out = False
         response.success = True
         response.message = 'one step queued'
         return response
 
     def _check_parameters(self, params):
+        target = self._ramp.target  # a speed set in the same call is the new target
         for p in params:
-            reason = check_runtime_change(p.name, p.value, self.settings)
+            if p.name == 'speed' and isinstance(p.value, float):
+                target = p.value
+        for p in params:
+            reason = check_runtime_change(p.name, p.value, self.settings, target)
             if not reason and p.name == 'max_speed' and p.value > self._speed_limit:
                 reason = (f'max_speed: must be <= {self._speed_limit:g} m/s, the fastest the '
                           f'solver steps at this dt')
@@ -502,9 +502,11 @@ class MaglevSimNode(Node):
                 from .params import publish_every
                 changes['publish_every'] = publish_every(p.value, st.dt)
             elif p.name == 'speed':
-                self._target_speed = float(p.value)
+                self._ramp.target = float(p.value)
+            elif p.name == 'on_fault':
+                changes['on_fault'] = fault_policy(p.value, st.duration)
             elif p.name in ('controller', 'max_speed', 'max_acceleration', 'command_timeout',
-                            'lockstep_timeout', 'on_command_timeout', 'on_fault', 'max_gap',
+                            'lockstep_timeout', 'on_command_timeout', 'max_gap',
                             'diagnostics_period'):
                 changes[p.name] = p.value
         if changes:
@@ -514,57 +516,26 @@ class MaglevSimNode(Node):
     def _start_state(self) -> None:
         out = self.stepper.out
         self._speed_now = out.speed
-        self._track(out)
-
-    def _track(self, out, gmax: float | None = None) -> None:
-        acc = abs(out.car_body_acceleration)
-        if acc > self._peak_acc:
-            self._peak_acc = acc
-        gap = out.gap
-        gmin = float(_min_reduce(gap))
-        if gmin < self._min_gap:
-            self._min_gap = gmin
-        if gmax is None:
-            gmax = float(_max_reduce(gap))
-        if gmax > self._max_gap_seen:
-            self._max_gap_seen = gmax
-        self._digest.update(out.per_magnet)  # every per-magnet output, read in place
-
-    def _next_speed(self):
-        v, target = self._speed_now, self._target_speed
-        if v == target:
-            return None
-        dv = self.settings.max_acceleration * self.settings.dt
-        return target if abs(target - v) <= dv else v + math.copysign(dv, target - v)
+        self._stats.track(out)
 
     def _currents_for_step(self):
         """Realtime/fast: the currents to use now (None = built-in law), by the policies."""
         st = self.settings
         if st.controller != 'external':
             return None
-        now = time.perf_counter()
-        if self._last_cmd_wall is not None and now - self._last_cmd_wall <= st.command_timeout:
-            self._timed_out = False
-            return self._last_cmd
-        if self._last_cmd_wall is None and now - self._run_wall0 <= st.command_timeout:
-            return None  # before the first command: the built-in law holds the train
-        if not self._timed_out:
-            self._timed_out = True
+        currents, newly_timed_out = self._cmd.currents(
+            st.command_timeout, st.on_command_timeout, self._present_currents)
+        if newly_timed_out:
             self.counters['command_timeouts'] += 1
             self.get_logger().warning(
                 f'no current command for {st.command_timeout} s: on_command_timeout = '
                 f'{st.on_command_timeout}', throttle_duration_sec=LOG_THROTTLE)
             if st.on_command_timeout == 'stop':
                 self._pause('command timeout')
-        return self._timeout_currents()
+        return currents
 
-    def _timeout_currents(self):
-        policy = self.settings.on_command_timeout
-        if policy == 'hold' and self._last_cmd is not None:
-            return self._last_cmd
-        if policy == 'hold':
-            return np.array(self.stepper.out.current)
-        return None
+    def _present_currents(self):
+        return np.array(self.stepper.out.current)
 
     def _pause(self, reason: str) -> None:
         self._paused = True
@@ -572,7 +543,8 @@ class MaglevSimNode(Node):
 
     def _do_step(self, currents) -> bool:
         """One core step and its publication; False if it faulted."""
-        speed = self._next_speed()
+        st = self.settings
+        speed = self._ramp.next_speed(self._speed_now, st.max_acceleration, st.dt)
         try:
             out = self.stepper.step(currents=currents, speed=speed)
         except StepInputError as exc:  # checked before; keep running on the built-in law
@@ -602,7 +574,7 @@ class MaglevSimNode(Node):
         self._steps_total += 1
         if out.currents_clipped:
             self.counters['currents_clipped'] += out.currents_clipped
-        self._track(out, gmax)
+        self._stats.track(out, gmax)
         if self.stepper.n_steps % self.settings.publish_every == 0:
             self._publish_state(out)
         else:  # /clock every step, the state topics every publish_every-th
@@ -614,6 +586,10 @@ class MaglevSimNode(Node):
         self.get_logger().error(what, throttle_duration_sec=LOG_THROTTLE)
         if self.settings.on_fault == 'reset':
             self._reset()
+            self._publish_diagnostics()
+        elif self.settings.on_fault == 'exit':
+            self._fault = what
+            self.exit_code = EXIT_FAULT  # the loop ends before the next step
             self._publish_diagnostics()
         else:
             self._fault = what
@@ -629,12 +605,11 @@ class MaglevSimNode(Node):
         self.counters['resets'] += 1
         self._fault = ''
         self._speed_now = self.stepper.out.speed
-        self._target_speed = self._speed_now
+        self._ramp.target = self._speed_now
         self._lockstep_answer = None
-        self._timed_out = False
-        self._last_cmd_wall = None
-        self._run_wall0 = time.perf_counter()
-        self._track(self.stepper.out)
+        self._held = None
+        self._cmd.restart()
+        self._stats.track(self.stepper.out)
         self._publish_state(self.stepper.out)
         self._reanchor()
 
@@ -691,7 +666,7 @@ class MaglevSimNode(Node):
         ``lockstep_timeout``) until an answer for the pending step arrives again.
         """
         st = self.settings
-        timeout = st.command_timeout if self._timed_out else st.lockstep_timeout
+        timeout = st.command_timeout if self._cmd.timed_out else st.lockstep_timeout
         if self._steps_total == 0:  # the first answer also waits for discovery to settle
             timeout = max(timeout, STARTUP_TIMEOUT)
         deadline = time.perf_counter() + timeout
@@ -699,8 +674,7 @@ class MaglevSimNode(Node):
         while True:
             if self._lockstep_answer is not None:
                 currents, self._lockstep_answer = self._lockstep_answer, None
-                self._last_cmd_wall = t = time.perf_counter()
-                self._timed_out = False
+                t = self._cmd.answered()
                 if self._steps_total:  # step 0 also waits for discovery
                     self._max_command_wait = max(self._max_command_wait, t + timeout - deadline)
                 return currents
@@ -722,7 +696,7 @@ class MaglevSimNode(Node):
                 break
             waiter.wait(min(deadline, self._next_housekeeping) - now)
         self.counters['command_timeouts'] += 1
-        self._timed_out = True
+        self._cmd.timed_out = True
         self.get_logger().warning(
             f'lockstep: no command for stamp {self._pending_ns} ns within '
             f'{timeout} s: on_command_timeout = {st.on_command_timeout}',
@@ -730,7 +704,7 @@ class MaglevSimNode(Node):
         if st.on_command_timeout == 'stop':
             self._pause('command timeout')
             raise _Paused()
-        return self._timeout_currents()
+        return self._cmd.timeout_currents(st.on_command_timeout, self._present_currents)
 
     def run(self) -> None:
         """Step until the duration is reached or ROS shuts down (SIGINT, SIGTERM)."""
@@ -754,7 +728,7 @@ class MaglevSimNode(Node):
             self._warm_up()
         self._publish_state(self.stepper.out)
         self._publish_diagnostics()
-        self._run_wall0 = time.perf_counter()
+        self._cmd.start_time = time.perf_counter()  # the first command's timeout counts now
         self._reanchor()
         dt = st.dt
         n_end = st.n_steps
@@ -770,6 +744,8 @@ class MaglevSimNode(Node):
             if n_end and self.stepper.n_steps >= n_end:
                 self._finished = True
                 break
+            if self.exit_code:
+                break
             once = False
             if self._paused:
                 if self._single_steps == 0:
@@ -779,11 +755,14 @@ class MaglevSimNode(Node):
                 self._single_steps -= 1
                 once = True
             if st.mode == 'lockstep':
-                try:
-                    currents = self._await_lockstep_command()
-                except _Paused:
-                    self._single_steps += once
-                    continue
+                if self._answer_due:
+                    try:
+                        self._held = self._await_lockstep_command()
+                    except _Paused:
+                        self._single_steps += once
+                        continue
+                # unpublished steps (publish_rate below the step rate) hold the currents
+                currents = self._held
             elif st.mode == 'realtime':
                 deadline = self._anchor_wall + (self._steps_total - self._anchor_step + 1) * dt
                 if deadline > self._next_housekeeping:
@@ -796,8 +775,7 @@ class MaglevSimNode(Node):
                 self._drain()
                 now = time.perf_counter()
                 lateness = now - deadline
-                if self._keep_lateness:
-                    self._lateness.append(lateness)
+                self._lateness.add(lateness)
                 self._max_lateness = max(self._max_lateness, lateness)
                 if lateness > dt:
                     self.counters['late_steps'] += 1
@@ -826,17 +804,18 @@ class MaglevSimNode(Node):
             steps=self._steps_total, sim_time_s=sim_time, wall_s=self._wall_running,
             real_time_factor=sim_time / self._wall_running if self._wall_running > 0 else 0.0,
             steps_per_s=self._steps_total / self._wall_running if self._wall_running else 0.0,
-            max_car_body_acceleration_m_s2=self._peak_acc, min_gap_m=self._min_gap,
-            max_gap_m=self._max_gap_seen, max_lateness_ms=self._max_lateness * 1e3,
+            max_car_body_acceleration_m_s2=self._stats.peak_acc,
+            min_gap_m=self._stats.min_gap, max_gap_m=self._stats.max_gap,
+            max_lateness_ms=self._max_lateness * 1e3,
             max_command_wait_ms=self._max_command_wait * 1e3, fault=self._fault,
-            digest=self._digest.hexdigest()[:16])
+            digest=self._stats.digest)
         out.update(self.counters)
         out['published'] = {self._topic_names[k]: n for k, n in self._published.items()}
         out.update(self.recording_summary())
-        if self._lateness:
-            lat = np.asarray(self._lateness)
-            out['p99_lateness_ms'] = float(np.percentile(lat, 99) * 1e3)
-            out['drift_ms'] = float(lat[-1] * 1e3)
+        lat = self._lateness
+        if lat is not None and lat.count:
+            out['p99_lateness_ms'] = lat.percentile(99.0) * 1e3
+            out['drift_ms'] = lat.last * 1e3
         return out
 
 
@@ -858,8 +837,7 @@ def _raw_publish(pub):
     return raw
 
 
-_min_reduce = np.minimum.reduce  # ndarray.min/max without their Python-level wrappers
-_max_reduce = np.maximum.reduce
+_max_reduce = np.maximum.reduce  # ndarray.max without its Python-level wrapper
 
 
 def _sleep_until(t: float) -> None:
@@ -889,7 +867,6 @@ def main(args=None) -> int:
             return _bad_parameter(str(exc))
         except ParameterException as exc:  # rclpy: wrong type, out of the declared range
             return _bad_parameter(str(exc).replace('\n', ' '))
-        node._keep_lateness = node.settings.mode == 'realtime'
         try:
             node.run()
         except (KeyboardInterrupt, ExternalShutdownException):
@@ -907,6 +884,10 @@ def main(args=None) -> int:
             print(f"{NODE_NAME}: recording {summary['recording']}: {n} messages in "
                   f"{summary['record']}", flush=True)
         print(f'{NODE_NAME}: summary {json.dumps(summary)}', flush=True)
+        if node.exit_code:
+            code = node.exit_code
+            print(f"{NODE_NAME}: ended by a fault (on_fault = exit, exit code {code}): "
+                  f"{summary['fault']}", file=sys.stderr, flush=True)
     finally:
         if node is not None:
             node.close_recording()
