@@ -61,6 +61,7 @@ Failure
 from __future__ import annotations
 
 import math
+import types
 from typing import NamedTuple
 
 import numpy as np
@@ -70,7 +71,7 @@ from scipy.linalg.blas import daxpy as _axpy
 from scipy.linalg.blas import dgbmv as _gbmv
 from scipy.linalg.lapack import dgesv as _gesv
 
-from . import compiled
+from . import compiled, laws
 from .guideway_base import GuidewayModel
 from .equilibrium import static_equilibrium
 from .irregularity import make_irregularity
@@ -235,6 +236,10 @@ class CoupledStepper:
             self.nm, self.alpha_m, self.alpha_f = ga.newmark, ga.alpha_m, ga.alpha_f
         # weights of the new state in the balance: M a_{n+1-am} + C v_{n+1-af} + K u_{n+1-af}
         self._cm, self._cf = 1.0 - self.alpha_m, 1.0 - self.alpha_f
+        nm = self.nm
+        #: the step's Newmark / generalised-alpha weights (:class:`.laws.StepWeights`)
+        self.weights = laws.StepWeights(nm.a0, nm.a1, nm.a2, nm.a3, nm.a4, nm.a5, nm.a6,
+                                        nm.a7, self._cm, self._cf, self.alpha_m, self.alpha_f)
         self.vehicle = VehicleModel(scenario.vehicle)
         self.magnets = MagnetModel(scenario.magnet, scenario.vehicle)
         # a run-in (irregularity.run_in) starts at the front magnet's start position
@@ -295,6 +300,17 @@ class CoupledStepper:
         self.reset()
 
     # ------------------------------------------------------------------ state
+    @property
+    def operator_cache(self):
+        """The kept guideway operators by configuration key, oldest first (a read-only
+        view; at most :attr:`operator_cache_size` entries)."""
+        return types.MappingProxyType(self._op_cache)
+
+    @property
+    def forces(self) -> np.ndarray:
+        """The magnet forces of the last committed step (N, attracting +; a copy)."""
+        return self._F.copy()
+
     def reset(self, s0: float | None = None, speed: float | None = None) -> StepOutputs:
         """Return to the static equilibrium at position ``s0`` (m) and ``speed`` (m/s)."""
         if s0 is not None:
@@ -483,15 +499,14 @@ class CoupledStepper:
         qfree = self._Sv_inv @ rv
         y0 = qfree[self.mdofs]
         ym, ymd, ymdd = q[self.mdofs], qd[self.mdofs], qdd[self.mdofs]
-        vel_hist = nm.a1 * ym + nm.a4 * ymd + nm.a5 * ymdd
-        acc_hist = nm.a0 * ym + nm.a2 * ymd + nm.a3 * ymdd
+        vel_hist, acc_hist = laws.rate_history(self.weights, ym, ymd, ymdd)
 
         F = self._F.copy()
         eye = self._eye
         for it in range(1, self.newton_max_iter + 1):
             y = y0 - self._Fv @ F
             w = w0 + Fg @ F
-            h = self.h0 + y - w - z
+            h = laws.gap(self.h0, y, w, z)
             yd = nm.a1 * y - vel_hist
             ydd = nm.a0 * y - acc_hist
             Fh, dF_dh, dF_dv, dF_da, i_mag, clipped = self.magnets.force_and_derivatives(
@@ -515,7 +530,7 @@ class CoupledStepper:
                     break
                 if not clipped.any():
                     y = y0 - self._Fv @ F
-                    h = self.h0 + y - (w0 + Fg @ F) - z
+                    h = laws.gap(self.h0, y, w0 + Fg @ F, z)
                     i_new, clip_new = self.magnets.control_current(
                         h - self.h0, nm.a1 * y - vel_hist, nm.a0 * y - acc_hist)
                     if not clip_new.any():
@@ -527,7 +542,7 @@ class CoupledStepper:
             self.n_newton_unconverged += 1
         y = y0 - self._Fv @ F
         w = w0 + Fg @ F
-        h = self.h0 + y - w - z
+        h = laws.gap(self.h0, y, w, z)
         if not (math.isfinite(F.sum()) and math.isfinite(h.sum())):
             self.failed = NonFiniteStateError(t1, 'magnet forces or gaps')
             raise self.failed
@@ -537,8 +552,7 @@ class CoupledStepper:
             raise self.failed
 
         q1 = qfree - self._SvB @ F
-        qdd1 = nm.a0 * (q1 - q) - nm.a2 * qd - nm.a3 * qdd
-        qd1 = qd + nm.a6 * qdd + nm.a7 * qdd1
+        qd1, qdd1 = laws.newmark_rates(self.weights, q1, q, qd, qdd)
         # guideway: the spare state buffers, no new arrays
         u1, ud1, udd1 = self._spare
         np.dot(Xn, F, out=u1)
@@ -546,13 +560,7 @@ class CoupledStepper:
         if self.momentum:
             self._momentum_update(M, op.G, gw.V, u1, ud1, F, idx, vals)
         else:
-            np.subtract(u1, u, out=udd1)
-            udd1 *= nm.a0
-            _axpy(ud, udd1, a=-nm.a2)
-            _axpy(udd, udd1, a=-nm.a3)
-            ud1[:] = ud
-            _axpy(udd, ud1, a=nm.a6)
-            _axpy(udd1, ud1, a=nm.a7)
+            ud1[:], udd1[:] = laws.newmark_rates(self.weights, u1, u, ud, udd)
         if not math.isfinite(q1.sum() + u1.sum() + ud1.sum()):
             self.failed = NonFiniteStateError(t1, 'vehicle or guideway state')
             raise self.failed
@@ -573,37 +581,34 @@ class CoupledStepper:
         return self.out
 
     def _init_compiled(self) -> None:
-        """Constant inputs and scratch of :func:`compiled.advance`."""
-        nm, mp = self.nm, self.scenario.magnet
-        coef = np.zeros(compiled.N_COEF)
-        coef[:8] = (nm.a0, nm.a1, nm.a2, nm.a3, nm.a4, nm.a5, nm.a6, nm.a7)
-        coef[8:12] = (self._cm, self._cf, self.alpha_m, self.alpha_f)
-        if self.momentum:
-            ma = self.ma
-            coef[12:] = (1.0, ma.b, ma.g1, ma.e1, ma.k, ma.alpha_m, ma.alpha_f)
+        """Constant inputs and scratch of :func:`compiled.advance` (its records as tuples)."""
         mg = self.magnets
-        mag = np.zeros(compiled.N_MAG)
-        mag[:] = (mp.h0, mg.F_e0, mg.C_i, mg.C_h, mp.i0, mp.k_h, mp.k_v, mp.k_a, mp.i_min,
-                  mp.i_max, mg.K0, mg.h_floor, mp.force_law == 'nonlinear', mp.h_contact,
-                  self._affine_force, self._newton_abs_tol)
+        ma = self.ma
+        momentum = (laws.MomentumWeights(True, ma.b, ma.g1, ma.e1, ma.k, ma.alpha_m,
+                                         ma.alpha_f) if self.momentum else
+                    laws.MomentumWeights(False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        newton = compiled.NewtonSettings(self.newton_max_iter, self._newton_abs_tol,
+                                         self._affine_force, self.h_contact)
         n, nv = self.guideway.n_dof, self.vehicle.n_dof
-        self._c_coef, self._c_mag = coef, mag
-        self._c_t, self._c_x0 = np.zeros(4 * n), np.zeros(n)
         # the momentum scheme's state, or arrays the kernel does not read (Newmark)
         self._c_unused = (np.zeros((3, n)), np.zeros((3, n)))
         self._c_work = np.zeros(compiled.work_size(N_MAGNETS))
         self._c_ints = np.zeros(5, dtype=np.int64)
         self._c_F = np.zeros(N_MAGNETS)
         self._c_no_currents = np.zeros(N_MAGNETS)
-        self._c_mdofs = np.ascontiguousarray(self.mdofs, dtype=np.int64)
         self._spare_v = (np.zeros(nv), np.zeros(nv), np.zeros(nv))
         o = self.out
         self._c_mid = np.zeros(1)
-        self._c_fixed = (coef, mag, self.newton_max_iter, self._c_t, self._c_x0, self._Mv,
-                         self._Cv, self._Kv, self._gv, self._Sv_inv, self._SvB, self._Fv,
-                         self._c_mdofs, self._c_work, self._c_ints, o.gap,
-                         o.guideway_deflection, o.gap_rate, o.magnet_velocity,
-                         o.magnet_acceleration, o.current, o.force, self._c_mid)
+        vehicle = compiled.VehicleArrays(
+            self._Mv, self._Cv, self._Kv, self._gv, self._Sv_inv, self._SvB, self._Fv,
+            np.ascontiguousarray(self.mdofs, dtype=np.int64))
+        space = compiled.Workspace(np.zeros(4 * n), np.zeros(n), self._c_work, self._c_ints,
+                                   self._c_mid)
+        outputs = compiled.Outputs(o.gap, o.guideway_deflection, o.gap_rate,
+                                   o.magnet_velocity, o.magnet_acceleration, o.current,
+                                   o.force)
+        self._c_fixed = tuple(tuple(r) for r in (
+            self.weights, momentum, mg.force_law, mg.gains, newton, vehicle, space, outputs))
         self._c_no_mid = (np.zeros(0, dtype=np.int64), np.zeros(0))
 
     def _fall_back_to_numpy(self, exc) -> None:
@@ -645,9 +650,9 @@ class CoupledStepper:
             templates = memo[2]
             values = np.array([values[0], k * values[0] + values[1] + V * values[3],
                                values[2] - k * V * values[3], values[3]], order='C')
-        return op._replace(kernel_args=(
+        return op._replace(kernel_args=tuple(compiled.KernelOperator(
             *templates, parts.runs, parts.rows, parts.cols, values, gw.kl, gw.ku,
-            *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid))
+            *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid)))
 
     #: how closely the unpivoted factors' ``S^-1 N`` must match LAPACK's (relative)
     factor_check_tol = 1e-10
@@ -687,13 +692,14 @@ class CoupledStepper:
         F[:] = self._F
         ints = self._c_ints
         use_currents = currents is not None
-        mom = (self._m, self._m1) if self.momentum else self._c_unused
+        gm, gm1 = (self._m, self._m1) if self.momentum else self._c_unused
         compiled.advance(
-            *self._c_fixed, *op.kernel_args,
-            self.u, self.ud, self.udd, u1, ud1, udd1, self.q, self.qd, self.qdd, q1, qd1, qdd1,
-            *mom, z, z if self._smooth else self.irregularity.dz_dX(X1), V1,
-            self.guideway.V if self.momentum else V1,
-            currents if use_currents else self._c_no_currents, use_currents, F)
+            *self._c_fixed, op.kernel_args,
+            (self.u, self.ud, self.udd, self.q, self.qd, self.qdd, gm),
+            (u1, ud1, udd1, q1, qd1, qdd1, gm1),
+            (z, z if self._smooth else self.irregularity.dz_dX(X1), V1,
+             self.guideway.V if self.momentum else V1,
+             currents if use_currents else self._c_no_currents, use_currents, F))
         status = int(ints[0])
         if status != compiled.OK:
             if status == compiled.SINGULAR_NEWTON:
@@ -750,18 +756,14 @@ class CoupledStepper:
         am, af = ma.alpha_m, ma.alpha_f
         u, ud, (p, pd, _) = self.u, self.ud, self._m
         p1, pd1, f1 = self._m1
-        np.subtract(u1, u, out=ud1)
-        ud1 *= ma.b
-        _axpy(ud, ud1, a=-ma.g1)
+        ud1[:] = laws.momentum_rate(ma, u1, u, ud)
         qdm = (1.0 - am) * ud + am * ud1
         qf = (1.0 - af) * u + af * u1
         np.multiply(p, -(1.0 - af), out=p1)
         _gbmv(n, n, kl, ku, 1.0, M, qdm, beta=1.0, y=p1, overwrite_y=1)
         _gbmv(n, n, kl, ku, -V, G, qf, beta=1.0, y=p1, overwrite_y=1)
         p1 *= 1.0 / af
-        np.subtract(p1, p, out=pd1)
-        pd1 *= ma.b
-        _axpy(pd, pd1, a=-ma.g1)
+        pd1[:] = laws.momentum_rate(ma, p1, p, pd)
         f1[:] = 0.0
         np.add.at(f1, idx, F[:, None] * vals)
 
@@ -783,12 +785,13 @@ class CoupledStepper:
         return self._cf * K + self._cm * nm.a0 * M + self._cf * nm.a1 * C
 
     def _history(self, M, C, K, u, v, a, matvec):
-        """The previous state's part of the step's right-hand side."""
-        nm, am, af = self.nm, self.alpha_m, self.alpha_f
-        r = matvec(M, self._cm * (nm.a0 * u + nm.a2 * v + nm.a3 * a) - am * a)
-        r += matvec(C, self._cf * (nm.a1 * u + nm.a4 * v + nm.a5 * a) - af * v)
-        if af:
-            r -= af * matvec(K, u)
+        """The previous state's part of the step's right-hand side
+        (:func:`.laws.history_weights`)."""
+        bm0, bm1, bm2, bc0, bc1, bc2 = laws.history_weights(self.weights)
+        r = matvec(M, bm0 * u + bm1 * v + bm2 * a)
+        r += matvec(C, bc0 * u + bc1 * v + bc2 * a)
+        if self.alpha_f:
+            r -= self.alpha_f * matvec(K, u)
         return r
 
     def _guideway_history(self, M, C, K, u, v, a):
@@ -797,17 +800,18 @@ class CoupledStepper:
         BLAS dgbmv reads LAPACK's band layout and accumulates in place (``y = alpha A x +
         beta y``), so the history costs two or three band products and no temporaries.
         """
-        nm, am, af, cm, cf = self.nm, self.alpha_m, self.alpha_f, self._cm, self._cf
+        af = self.alpha_f
+        bm0, bm1, bm2, bc0, bc1, bc2 = laws.history_weights(self.weights)
         kl, ku = self.guideway.kl, self.guideway.ku
         t, r = self._gw_tmp, self._gw_hist
         n = len(u)
-        np.multiply(u, cm * nm.a0, out=t)
-        _axpy(v, t, a=cm * nm.a2)
-        _axpy(a, t, a=cm * nm.a3 - am)
+        np.multiply(u, bm0, out=t)
+        _axpy(v, t, a=bm1)
+        _axpy(a, t, a=bm2)
         _gbmv(n, n, kl, ku, 1.0, M, t, beta=0.0, y=r, overwrite_y=1)
-        np.multiply(u, cf * nm.a1, out=t)
-        _axpy(v, t, a=cf * nm.a4 - af)
-        _axpy(a, t, a=cf * nm.a5)
+        np.multiply(u, bc0, out=t)
+        _axpy(v, t, a=bc1)
+        _axpy(a, t, a=bc2)
         _gbmv(n, n, kl, ku, 1.0, C, t, beta=1.0, y=r, overwrite_y=1)
         if af:
             _gbmv(n, n, kl, ku, -af, K, u, beta=1.0, y=r, overwrite_y=1)
@@ -907,7 +911,7 @@ class CoupledStepper:
         if interface is None:
             o.guideway_deflection[:] = np.einsum('kp,kp->k', rows[1], self.u[rows[0]])
             o.irregularity[:] = self.irregularity.z(X)
-            o.gap[:] = self.h0 + self.q[md] - o.guideway_deflection - o.irregularity
+            o.gap[:] = laws.gap(self.h0, self.q[md], o.guideway_deflection, o.irregularity)
         else:  # the step's own gap, deflection and irregularity under the magnets
             o.gap[:], o.guideway_deflection[:], o.irregularity[:] = interface
         wdot = gw.deflection_rate_at(self.u, self.ud, self.offsets, rate_rows)
