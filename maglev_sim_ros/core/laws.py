@@ -172,6 +172,13 @@ def history_weights(c: StepWeights):
 
 
 @jitable
+def effective_weights(c: StepWeights):
+    """``(cK, cM, cC)``: the effective matrix is ``S = cK K + cM M + cC C`` (module
+    docstring)."""
+    return c.cf, c.cm * c.a0, c.cf * c.a1
+
+
+@jitable
 def rate_history(c: StepWeights, u, v, a):
     """``(vh, ah)``: the new velocity is ``a1 u_{n+1} - vh`` and the new acceleration
     ``a0 u_{n+1} - ah`` (the Newmark relations solved for the rates)."""
