@@ -81,6 +81,15 @@ class StepWeights(NamedTuple):
     am: float
     af: float
 
+    def effective(self, M, C, K):
+        """The effective matrix ``cK K + cM M + cC C`` (:func:`effective_weights`; a new
+        float array, dense or band storage alike; ``C`` may be None)."""
+        cK, cM, cC = effective_weights(self)
+        out = cK * np.asarray(K, dtype=float) + cM * np.asarray(M, dtype=float)
+        if C is not None:
+            out += cC * np.asarray(C, dtype=float)
+        return out
+
 
 class MomentumWeights(NamedTuple):
     """Constants of the momentum-form scheme (:class:`.newmark.MomentumAlphaCoefficients`);

@@ -11,11 +11,13 @@ effective matrix ``S`` and the magnets' columns ``S^-1 N`` and ``N^T S^-1 N``.
   reused;
 - while the speed changes no configuration repeats, so nothing is looked up or kept
   (keeping them would only cost copies and push the constant speed's phases out);
-- at most :attr:`OperatorCache.max_entries` entries (600 by default: two spans of the
-  Shanghai line at 300 km/h and 1 ms), the oldest dropped first. An entry of the compiled
-  kernel holds the band parts' values and the unpivoted factors, about 0.1 MB for the
-  1 005-DOF moving frame (60 MB at the limit); one of the NumPy path its four bands, the
-  LAPACK factors and ``S^-1 N``, about 0.4 MB (240 MB at the limit).
+- at most :attr:`OperatorCache.max_entries` entries (the stepper's
+  ``operator_cache_size``, 600: two spans of the Shanghai line at 300 km/h and 1 ms), the
+  oldest dropped first. An entry of the compiled back-end holds the band parts' values,
+  the unpivoted factors, ``N^T S^-1 N`` and the rows, about 80 kB for the 1 005-DOF moving
+  frame (``docs/mem.md`` section 8; 50 MB at the limit); one of the NumPy path its three
+  or four bands (72 kB each there), LAPACK's factors (105 kB) and ``S^-1 N`` (64 kB),
+  0.4 to 0.46 MB (up to 280 MB at the limit).
 
 Matrices that never change (the land-fixed model) are factorised once.
 """

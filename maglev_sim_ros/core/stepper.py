@@ -70,13 +70,10 @@ import warnings
 from typing import NamedTuple
 
 import numpy as np
-from scipy import linalg
-from scipy.linalg.blas import dgbmv as _gbmv
 
 from . import compiled, laws
 from .backend_numba import CompiledBackend
 from .backend_numpy import NumpyBackend
-from .equilibrium import static_equilibrium
 from .guideway_base import GuidewayModel
 from .irregularity import make_irregularity
 from .magnet import MagnetModel
@@ -84,6 +81,7 @@ from .newmark import (GeneralizedAlphaCoefficients, MomentumAlphaCoefficients,
                       NewmarkCoefficients)
 from .operators import GuidewayOperator, OperatorBuilder, OperatorCache
 from .params import Scenario
+from .start_state import momentum_start, start_state
 from .step_io import (N_MAGNETS, GapClosedError, NonFiniteStateError,  # noqa: F401
                       SimulationError, StepInputError, StepOutputs, fill_outputs)
 from .vehicle import VehicleModel
@@ -107,6 +105,28 @@ class StepMotion(NamedTuple):
     A: float
     s_comp: float
     n_given: int
+
+
+def choose_kernel(kernel: str) -> str:
+    """The back-end for ``kernel`` (one of :data:`KERNELS`): 'auto' is 'numba' where Numba
+    is installed, else 'numpy'; ValueError for an unknown name or a missing Numba."""
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel: must be one of {', '.join(KERNELS)}, got {kernel!r}")
+    if kernel == 'numba' and not compiled.AVAILABLE:
+        raise ValueError("kernel: 'numba' needs the numba package (pip install numba, "
+                         "or apt install python3-numba)")
+    if kernel == 'auto':
+        return 'numba' if compiled.AVAILABLE else 'numpy'
+    return kernel
+
+
+def step_weights(sim) -> laws.StepWeights:
+    """The Newmark (``beta``, ``gamma``) or, with ``rho_inf`` set, generalised-alpha
+    weights of the step of size ``dt`` of the simulation settings ``sim``."""
+    if sim.rho_inf is None:
+        return NewmarkCoefficients(sim.dt, sim.beta, sim.gamma).step_weights()
+    ga = GeneralizedAlphaCoefficients(sim.dt, sim.rho_inf)
+    return ga.newmark.step_weights(ga.alpha_m, ga.alpha_f)
 
 
 class CoupledStepper:
@@ -134,29 +154,16 @@ class CoupledStepper:
 
     def __init__(self, scenario: Scenario, guideway: GuidewayModel, s0: float = 0.0,
                  kernel: str = 'auto'):
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel: must be one of {', '.join(KERNELS)}, got {kernel!r}")
-        if kernel == 'numba' and not compiled.AVAILABLE:
-            raise ValueError("kernel: 'numba' needs the numba package (pip install numba, "
-                             "or apt install python3-numba)")
         #: 'numba' (the step's algebra compiled, :mod:`.compiled`) or 'numpy' (reference)
-        self.kernel = 'numba' if kernel == 'auto' and compiled.AVAILABLE else \
-            ('numpy' if kernel == 'auto' else kernel)
+        self.kernel = choose_kernel(kernel)
         self.scenario = scenario
         sim = scenario.simulation
         self.dt = sim.dt
-        if sim.rho_inf is None:
-            self.nm = NewmarkCoefficients(sim.dt, sim.beta, sim.gamma)
-            self.alpha_m = self.alpha_f = 0.0
-        else:
-            ga = GeneralizedAlphaCoefficients(sim.dt, sim.rho_inf)
-            self.nm, self.alpha_m, self.alpha_f = ga.newmark, ga.alpha_m, ga.alpha_f
-        # weights of the new state in the balance: M a_{n+1-am} + C v_{n+1-af} + K u_{n+1-af}
-        self._cm, self._cf = 1.0 - self.alpha_m, 1.0 - self.alpha_f
-        nm = self.nm
         #: the step's Newmark / generalised-alpha weights (:class:`.laws.StepWeights`)
-        self.weights = laws.StepWeights(nm.a0, nm.a1, nm.a2, nm.a3, nm.a4, nm.a5, nm.a6,
-                                        nm.a7, self._cm, self._cf, self.alpha_m, self.alpha_f)
+        self.weights = step_weights(sim)
+        self.nm = NewmarkCoefficients(sim.dt, sim.beta, sim.gamma) if sim.rho_inf is None \
+            else GeneralizedAlphaCoefficients(sim.dt, sim.rho_inf).newmark
+        self.alpha_m, self.alpha_f = self.weights.am, self.weights.af
         self.vehicle = VehicleModel(scenario.vehicle)
         self.magnets = MagnetModel(scenario.magnet, scenario.vehicle)
         # a run-in (irregularity.run_in) starts at the front magnet's start position
@@ -179,8 +186,7 @@ class CoupledStepper:
                                        self.ma.alpha_f if self.momentum else 0.5)
         self.offsets = np.asarray(self.vehicle.magnet_offsets, dtype=float)
         self.mdofs = np.asarray(self.vehicle.magnet_dofs)
-        self.h0 = scenario.magnet.h0
-        self.h_contact = scenario.magnet.h_contact
+        self.h0, self.h_contact = scenario.magnet.h0, scenario.magnet.h_contact
         self._s_init = float(s0)
         self._v_init = float(sim.speed)
         self.guideway_speed_limit = guideway.max_speed(sim.dt)
@@ -188,17 +194,13 @@ class CoupledStepper:
             raise StepInputError(f'simulation.speed {self._v_init:g} m/s exceeds what the '
                                  f'guideway model steps reliably at dt = {sim.dt:g} s: '
                                  f'{self.guideway_speed_limit:g} m/s')
-
-        Mv, Cv, Kv = self.vehicle.M, self.vehicle.C, self.vehicle.K
-        self._Mv, self._Cv = Mv, Cv
-        self._Kv = Kv
-        self._Sv_inv = np.linalg.inv(self._effective(Mv, Cv, Kv))
+        self._Mv, self._Cv, self._Kv = Mv, Cv, Kv = self.vehicle.M, self.vehicle.C, self.vehicle.K
+        self._Sv_inv = np.linalg.inv(self.weights.effective(Mv, Cv, Kv))
         self._SvB = np.ascontiguousarray(self._Sv_inv[:, self.mdofs])
         self._Fv = self._SvB[self.mdofs, :].copy()
         self._gv = np.asarray(self.vehicle.gravity_force, dtype=float)
         self._affine_force = scenario.magnet.force_law == 'linear'
         self._newton_abs_tol = self.newton_tol * self.magnets.F_e0
-
         #: computes the guideway operator of each step (:mod:`.operators`)
         self.builder = OperatorBuilder(guideway, self.offsets, self._effective_guideway,
                                        self.momentum)
@@ -269,64 +271,28 @@ class CoupledStepper:
         return taken
 
     def _static_equilibrium(self) -> None:
-        """Coupled static equilibrium under gravity with the built-in control law.
-
-        Solved by :func:`.equilibrium.static_equilibrium` (unclipped linear start, Newton,
-        a check that the root is physical; :class:`.equilibrium.StaticEquilibriumError`
-        otherwise) with the guideway's static flexibility ``G = N^T K_g^-1 N`` at the start
-        position. The vehicle is then at rest and the guideway material at rest in its
-        deflected shape (in the moving frame that shape still streams through the mesh:
-        rates from :meth:`GuidewayModel.rest_rates`).
-        """
+        """Start from the coupled static equilibrium at ``s`` (:func:`.start_state`)."""
         gw = self.guideway
         gw.start(self.s, self.V)
-        n = gw.n_dof
-        Ks = gw.static_banded_stiffness()
-        idx, vals = gw.shape_rows(self.offsets)
-        Nmat = np.zeros((n, N_MAGNETS))
-        for k in range(N_MAGNETS):
-            np.add.at(Nmat[:, k], idx[k], vals[k])
-        KinvN = linalg.solve_banded((gw.kl, gw.ku), Ks, Nmat)
-        G = Nmat.T @ KinvN
-        z = self.irregularity.z(self.s + self.offsets)
+        st = start_state(gw, self.vehicle, self._gv, self.magnets, self.offsets,
+                         self.irregularity.z(self.s + self.offsets), self.newton_tol,
+                         self.newton_max_iter)
         nv = self.vehicle.n_dof
-        eq = static_equilibrium(self.vehicle.K, self._gv, self.mdofs, self.magnets, G, z,
-                                self.newton_tol, self.newton_max_iter)
-        q, F = eq.q, eq.F
-        self.q = q
-        self.qd = np.zeros(nv)
-        self.qdd = np.zeros(nv)
-        self.u = KinvN @ F
-        # material at rest in the deflected shape: u' = R u with R the solver's convective
-        # rate operator (zero in fixed coordinates, V d/dx in the moving frame), so u'' = R R u
-        # (exact for a rate operator that does not change; near a joint of the moving frame
-        # it does, so the start there is approximate to the first order of the joint's speed)
-        self.ud = gw.rest_rates(self.u)
-        self.udd = gw.rest_rates(self.ud)
-        self._F = F.copy()
+        self.q, self.qd, self.qdd = st.q, np.zeros(nv), np.zeros(nv)
+        self.u, self.ud, self.udd = st.u, st.ud, st.udd
+        self._F = st.F
         # the equilibrium currents, for reset's outputs (a step's are in self.out.current)
-        self._current = eq.current
+        self._current = st.current
 
     def _momentum_start(self) -> None:
-        """The momentum scheme's state at the start: ``p = M u' - V G u`` (zero for the
-        material at rest, :meth:`GuidewayModel.rest_rates`), the force vector ``f = N F``
-        and the momentum's rate from the balance, ``p' = f - (C + V G) u' - K u``."""
-        gw = self.guideway
-        kl, ku, n = gw.kl, gw.ku, gw.n_dof
-        M, C, K = gw.banded_matrices()
-        G = gw.gyro_matrix()
-        idx, vals = gw.shape_rows(self.offsets)
-        f = np.zeros(n)
-        np.add.at(f, idx, self._F[:, None] * vals)
-        mv = lambda B, x: _gbmv(n, n, kl, ku, 1.0, B, x)  # noqa: E731
-        # rows p, p', f of one array (one argument of the compiled step), and a spare
-        self._m, self._m1 = np.zeros((3, n)), np.zeros((3, n))
+        """The momentum scheme's state at the start (:func:`.momentum_start`): rows p, p',
+        f of one array (one argument of the compiled step), and a spare."""
+        self._m = momentum_start(self.guideway, self.offsets, self._F, self.u, self.ud,
+                                 self.V)
+        self._m1 = np.zeros_like(self._m)
         self._m_rows, self._m1_rows = tuple(self._m), tuple(self._m1)
         self._tf = self.ma.alpha_f * self.dt  # t_{n+af} - t_n, s
-        self._m[0] = mv(M, self.ud) - self.V * mv(G, self.u)
-        self._m[1] = f - mv(C, self.ud) - self.V * mv(G, self.ud) - mv(K, self.u)
-        self._m[2] = f
-        self.udd = np.zeros(n)  # not part of the momentum scheme's state
+        self.udd = np.zeros(self.guideway.n_dof)  # not part of the momentum scheme's state
 
     # ------------------------------------------------------------------ inputs
     def _check_speed(self, speed) -> float:
@@ -450,18 +416,12 @@ class CoupledStepper:
         self._m, self._m1 = self._m1, self._m
         self._m_rows, self._m1_rows = self._m1_rows, self._m_rows
 
-    def _effective(self, M, C, K):
-        """Effective matrix of the step, dense or band storage alike
-        (:func:`.laws.effective_weights`)."""
-        cK, cM, cC = laws.effective_weights(self.weights)
-        return cK * K + cM * M + cC * C
-
     def _effective_guideway(self, M, C, K):
-        """The guideway's effective matrix: :meth:`_effective`, or the momentum scheme's
-        ``k^2 M + k C + K``."""
+        """The guideway's effective matrix: :meth:`.laws.StepWeights.effective`, or the
+        momentum scheme's ``k^2 M + k C + K``."""
         if self.momentum:
             return self.ma.effective_stiffness(M, C, K)
-        return self._effective(M, C, K)
+        return self.weights.effective(M, C, K)
 
     def deflection_field(self) -> tuple[np.ndarray, np.ndarray]:
         """Land positions (m) and guideway deflections (m, down +) of the mesh now."""
