@@ -33,6 +33,16 @@ def jit(f):
     return numba.njit(cache=True, nogil=True, error_model='numpy')(f)
 
 
+def jit_inline(f):
+    """:func:`jit`, inlined into its compiled callers (``inline='always'``): a part of a
+    kernel that takes records of arrays, which a call would pass with a reference count
+    update of every array (measured on the step kernel's parts: about 2 us of CPU time
+    per step, 4 % of a step)."""
+    if not AVAILABLE:
+        return f
+    return numba.njit(cache=True, nogil=True, error_model='numpy', inline='always')(f)
+
+
 @jit
 def parts_matvec2_add(TA, TB, runs, kl, ku, x, z, y, alpha):
     """``y += alpha (A x + B z)`` for two matrices of one band shape given by their

@@ -57,7 +57,8 @@ from . import laws
 from .laws import (control_current_raw, gap, history_weights, is_clipped, magnet_response,
                    momentum_rate, newmark_rates, rate_history)
 from .band_kernels import (AVAILABLE, MAX_MULTIPLIER, CompileError, _solve8,  # noqa: F401
-                           band_lu_factor, band_lu_solve, jit, parts_matvec2_add,
+                           band_lu_factor, band_lu_solve, jit, jit_inline,
+                           parts_matvec2_add,
                            remap_momentum, remap_state, sparse_matvec2_add)
 
 #: status codes of :func:`advance`
@@ -188,7 +189,7 @@ def work_size(n_magnets: int) -> int:
     return n_magnets * n_magnets + N_WORK_VECTORS * n_magnets
 
 
-@jit
+@jit_inline
 def _interface(y0, w0, Fv, Fg, F, z, h0, y, w, h):
     """Under each magnet at forces ``F`` (N): its displacement ``y = y0 - Fv F``, the
     guideway deflection ``w = w0 + Fg F`` and the gap (:func:`.laws.gap`, m)."""
@@ -203,7 +204,7 @@ def _interface(y0, w0, Fv, Fg, F, z, h0, y, w, h):
         h[k] = gap(h0, s, sw, z[k])
 
 
-@jit
+@jit_inline
 def _magnet_law(fl, cg, h, yd, ydd, inp, i_out, clipped, Fh, dF_dh, dF_dy, a0, a1):
     """:func:`.laws.magnet_response` of each magnet, with ``dF_dy = dF_dh + a1 dF_dv +
     a0 dF_da``; returns the number of clipped currents."""
@@ -224,7 +225,7 @@ def _magnet_law(fl, cg, h, yd, ydd, inp, i_out, clipped, Fh, dF_dh, dF_dy, a0, a
     return n_clip
 
 
-@jit
+@jit_inline
 def _guideway_free_response(w, mw, op, old, sp):
     """The guideway's history right-hand side into ``sp.x0`` and its solve with ``S``."""
     u, ud, udd, gm = old.u, old.ud, old.udd, old.gm
@@ -263,7 +264,7 @@ def _guideway_free_response(w, mw, op, old, sp):
     band_lu_solve(op.lu, kl, ku, op.piv, x0)
 
 
-@jit
+@jit_inline
 def _vehicle_free_response(w, veh, old, new, y0, vh, ah):
     """The vehicle's free response ``Sv^-1 (g_v + history)`` into ``new.q`` (its history
     parked in ``new.qd``), and under the magnets ``y0`` and the rate histories."""
@@ -289,7 +290,7 @@ def _vehicle_free_response(w, veh, old, new, y0, vh, ah):
         vh[k], ah[k] = rate_history(w, q[d], qd[d], qdd[d])
 
 
-@jit
+@jit_inline
 def _affine_exact(cg, inp, y0, w0, Fv, Fg, vh, ah, a0, a1, y, w, h, i_new, tmp):
     """Linear law, control law: one Newton step is exact unless a current clips at the
     result. True (and the currents in ``i_new``) when none does."""
@@ -305,7 +306,7 @@ def _affine_exact(cg, inp, y0, w0, Fv, Fg, vh, ah, a0, a1, y, w, h, i_new, tmp):
     return True
 
 
-@jit
+@jit_inline
 def _newton(w, fl, cg, ns, veh, op, sp, inp, vec, J):
     """Newton's method on the magnet forces ``inp.F`` (in place); returns ``(status,
     iterations, clipped currents, converged)``."""
@@ -348,7 +349,7 @@ def _newton(w, fl, cg, ns, veh, op, sp, inp, vec, J):
     return OK, it, n_clip, False
 
 
-@jit
+@jit_inline
 def _guideway_update(w, mw, op, old, new, inp, sp):
     """The guideway's new state: ``u1 = x0 + S^-1 N F`` (a second solve, which costs what
     reading a stored ``S^-1 N`` would and keeps the cached operator a third smaller),
@@ -396,7 +397,7 @@ def _guideway_update(w, mw, op, old, new, inp, sp):
     return total
 
 
-@jit
+@jit_inline
 def _outputs(veh, op, new, inp, out, sp, h, wd, i_new):
     """The per-magnet outputs and the mid-span displacement of the new state."""
     u1, ud1 = new.u, new.ud

@@ -31,11 +31,18 @@ from typing import NamedTuple
 import numpy as np
 
 try:  # pragma: no cover - exercised by whichever environment runs the tests
-    from numba.extending import register_jitable as jitable
+    from numba.extending import register_jitable
 except ImportError:  # pragma: no cover
-    def jitable(f):
-        """Stands for Numba's ``register_jitable`` where Numba is missing: ``f`` itself."""
+    register_jitable = None
+
+
+def jitable(f):
+    """``f`` itself for Python callers, compiled and inlined (at Numba's level, as the
+    laws are called per entry in the kernel's loops) where compiled code calls it; ``f``
+    alone where Numba is missing."""
+    if register_jitable is None:
         return f
+    return register_jitable(inline='always')(f)
 
 
 class ForceLaw(NamedTuple):

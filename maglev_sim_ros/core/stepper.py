@@ -37,7 +37,8 @@ Implementation
     The stepper keeps the state, checks the inputs, commits a step and counts; the rest
     is in parts with one job each: the laws (gap, force and control laws, Newmark
     weights) in :mod:`.laws`; the guideway operator and its cache in :mod:`.operators`;
-    the static equilibrium in :mod:`.equilibrium`; the outputs and errors in
+    the static equilibrium and the start state in :mod:`.equilibrium` and
+    :mod:`.start_state`; the outputs and errors in
     :mod:`.step_io`; everything after the guideway operator (the history solve, the
     vehicle's free response, the Newton iteration, the checks and updates) in a kernel
     back-end with ``entry``/``advance``: :class:`.backend_numpy.NumpyBackend` (the
