@@ -37,12 +37,17 @@ except ImportError:  # pragma: no cover
 
 
 def jitable(f):
-    """``f`` itself for Python callers, compiled and inlined (at Numba's level, as the
-    laws are called per entry in the kernel's loops) where compiled code calls it; ``f``
-    alone where Numba is missing."""
+    """``f`` itself for Python callers, compiled where compiled code calls it (LLVM
+    inlines these small functions); ``f`` alone where Numba is missing.
+
+    Not ``inline='always'``: with Numba 0.68, a law inlined at Numba's level into the
+    kernel's parts, which are themselves inlined (:func:`.band_kernels.jit_inline`),
+    compiled to a wrong kernel (no vehicle response, outputs never updated); an on-disk
+    cache compiled before that change hid it (Numba's cache does not see changes in
+    functions of other modules). ``test_compiled.py`` compiles in a fresh cache."""
     if register_jitable is None:
         return f
-    return register_jitable(inline='always')(f)
+    return register_jitable(f)
 
 
 class ForceLaw(NamedTuple):
