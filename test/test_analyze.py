@@ -349,7 +349,8 @@ def test_a_run_with_a_reset_gives_the_node_summary(tmp_path):
     peer = Peer(_domain_id())
     try:
         clock = peer.record('clock', Clock, qos_profile_sensor_data)
-        p = peer.sim(record=str(path), duration=2.0, diagnostics_period=0.1)
+        # realtime, long enough that discovery on a busy machine is over well before the end
+        p = peer.sim(record=str(path), duration=6.0, diagnostics_period=0.1)
         peer.spin_until(lambda: clock and m.stamp_to_ns(clock[-1].clock) > 300_000_000, 60,
                         'a third of the run')
         assert peer.call('reset').success
@@ -358,12 +359,12 @@ def test_a_run_with_a_reset_gives_the_node_summary(tmp_path):
     finally:
         peer.close()
     node = summary_of(out)
-    assert node['resets'] == 1 and node['steps'] > 2000
+    assert node['resets'] == 1 and node['steps'] > 6000
     proc = run_analyze(path, '--out', tmp_path / 'out')
     assert proc.returncode == 0, proc.stdout + proc.stderr
     s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
     assert_summary_equal(node, s)
-    assert s['duration_s'] > 2.0  # the log time went on across the reset
+    assert s['duration_s'] > 6.0  # the log time went on across the reset
 
 
 @pytest.mark.ros
