@@ -1,1 +1,0 @@
-"""Command-line tools of the package (entry points in setup.py); no ROS imports."""
