@@ -8,6 +8,11 @@ below, 1e-6 of each output's peak, is far above that and far below what a wrong 
 missing term (alpha weights, clipping, the enrichment's rate) produces, 1e-3 and more.
 """
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy.linalg import lapack
@@ -210,6 +215,48 @@ def test_compiled_step_reproduces_the_numpy_path(name):
         assert sb.n_currents_clipped > 0
     # one memory layout for every call: the kernel is compiled for one signature only
     assert len(compiled.advance.signatures) == 1, compiled.advance.signatures
+
+
+#: run by test_a_fresh_compilation_reproduces_the_numpy_path in its own interpreter
+_FRESH_SCRIPT = """
+import json, sys
+import numpy as np
+from maglev_sim_ros.core.params import load_scenario
+from maglev_sim_ros.core.simulation import make_guideway, start_position
+from maglev_sim_ros.core.stepper import CoupledStepper
+sc = load_scenario('transrapid_shanghai')
+runs = []
+for kernel in ('numpy', 'numba'):
+    st = CoupledStepper(sc, make_guideway(sc), start_position(sc), kernel=kernel)
+    assert st.kernel == kernel, st.kernel
+    rows = []
+    for k in range(200):
+        o = st.step()
+        rows.append(np.concatenate([o.gap, o.force, o.magnet_acceleration,
+                                    [o.midspan_displacement, o.car_body_acceleration]]))
+    runs.append(np.array(rows))
+a, b = runs
+peak = np.maximum(np.abs(a).max(axis=0), 1e-12)
+json.dump({'err': float((np.abs(a - b) / peak).max()),
+           'acc_peak': float(np.abs(a[:, -1]).max())}, sys.stdout)
+"""
+
+
+def test_a_fresh_compilation_reproduces_the_numpy_path(tmp_path):
+    """The kernel compiled from today's source, not loaded from the on-disk cache: Numba's
+    cache does not notice changes in functions inlined from other modules (the laws, the
+    band kernels), so the other tests may run a kernel compiled from older code. Here a
+    new interpreter compiles it into an empty cache directory (NUMBA_CACHE_DIR)."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # this checkout
+    path = os.pathsep.join(p for p in (root, os.environ.get('PYTHONPATH')) if p)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / 'numba_cache'), PYTHONPATH=path)
+    res = subprocess.run([sys.executable, '-c', _FRESH_SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    r = json.loads(res.stdout)
+    assert r['acc_peak'] > 1e-3, r  # the car body responds (m/s^2)
+    assert r['err'] < 1e-6, r
+    assert any((tmp_path / 'numba_cache').rglob('*.nbi')), 'the kernel was not compiled'
 
 
 def test_the_kernel_solves_with_unpivoted_factors_only_where_they_are_accurate():
