@@ -157,12 +157,7 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
     kl, ku, n = model.kl, model.ku, model.n_dof
     names, probes = _record_items(record)
 
-    res = MovingForceResult(t=t, s=s, V=V, A=A, dt=float(dt))
-    if 'midspan' in names:
-        res.midspan = np.empty(n_steps + 1)
-    if 'under_forces' in names:
-        res.under_forces = np.empty((n_steps + 1, len(forces)))
-    hist = {k: [] for k in probes}
+    res, hist = _new_result(names, probes, (t, s, V, A), dt, n_steps, len(forces))
 
     def rec(k, u, v, a):
         if res.midspan is not None:
@@ -232,12 +227,7 @@ def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, 
     kl, ku, n = model.kl, model.ku, model.n_dof
     model.use_momentum_form(True, af)
     names, probes = _record_items(record)
-    res = MovingForceResult(t=t, s=s, V=V, A=A, dt=float(dt))
-    if 'midspan' in names:
-        res.midspan = np.empty(n_steps + 1)
-    if 'under_forces' in names:
-        res.under_forces = np.empty((n_steps + 1, len(forces)))
-    hist = {k: [] for k in probes}
+    res, hist = _new_result(names, probes, (t, s, V, A), dt, n_steps, len(forces))
     probe = copy.deepcopy(model)
 
     def rec(k, q, qd, p):
@@ -298,6 +288,18 @@ def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, 
     res.extra = {name: np.asarray(vals) for name, vals in hist.items()}
     res.u, res.v, res.a = q, qd, None
     return res
+
+
+def _new_result(names, probes, motion, dt, n_steps, n_forces):
+    """The empty :class:`MovingForceResult` of a run over ``motion`` (``t, s, V, A``) with
+    the arrays ``names`` asks for, and one history list per probe."""
+    t, s, V, A = motion
+    res = MovingForceResult(t=t, s=s, V=V, A=A, dt=float(dt))
+    if 'midspan' in names:
+        res.midspan = np.empty(n_steps + 1)
+    if 'under_forces' in names:
+        res.under_forces = np.empty((n_steps + 1, n_forces))
+    return res, {k: [] for k in probes}
 
 
 def _record_items(record):
