@@ -8,19 +8,13 @@ a Dask ``LocalCluster``) must give bit-identical results.
 import json
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from maglev_sim_ros.core import params, studies
 from maglev_sim_ros.core.sweep import Runner, refine, run_cases
-
-
-def study(*args, timeout=600):
-    return subprocess.run([sys.executable, '-m', 'maglev_sim_ros.tools.study', *args],
-                          capture_output=True, text=True, timeout=timeout)
+from test_study_cli import study
 
 
 def read(out, name):
