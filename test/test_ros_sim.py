@@ -213,6 +213,8 @@ def test_params_file_in_ros_layout_is_loaded(tmp_path, peer):
     assert p.returncode == 0, out + err
     s = summary_of(out)
     assert s['steps'] == 50 and s['controller'] == 'internal'
+    # the compiled kernels were loaded before the step loop (numba is a pinned requirement)
+    assert s['kernel_load_s'] > 0.0
 
 
 def test_the_node_follows_a_speed_profile_from_standstill(tmp_path, peer):
