@@ -1,29 +1,56 @@
 """
-Benchmark: ``sim`` in realtime at 1 kHz for 60 s; prints one JSON line.
+Benchmark: ``sim`` in realtime at 1 kHz; prints one JSON line.
 
 ``p99_lateness_ms``: 99th percentile of how late each step started after its absolute
 deadline t0 + n dt; ``drift_ms``: the last step's lateness (absolute deadlines: no
-accumulated drift unless the loop cannot keep up). Target: both < 1 ms.
+accumulated drift unless the loop cannot keep up); ``late_fraction``: the share of steps
+late by more than a step. Targets: p99 and drift < 1 ms, under 1 % late.
+
+``--seconds`` (default 60, or ``BENCH_REALTIME_SECONDS``): simulated seconds, at 300 km/h.
+``--ramp``: instead, the speed ramp of ``bench/node_ramp.py``, 300 -> 432 km/h at 2 m/s^2
+(18.3 s, given as a ``speed_profile`` by time, every step's operator built), then
+``--seconds`` minus that at 432 km/h.
 """
 
+import argparse
 import json
 import os
 import sys
+import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _ros_bench import domain, run_sim  # noqa: E402
 
-SIM_SECONDS = float(os.environ.get('BENCH_REALTIME_SECONDS', '60'))
+V0, V1, ACCEL = 300 / 3.6, 432 / 3.6, 2.0  # m/s, m/s, m/s^2
 
 
 def main():
-    s = run_sim({'mode': 'realtime', 'duration': SIM_SECONDS}, domain(), timeout=3600)
-    print(json.dumps({'bench': 'realtime_jitter',
+    p = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    p.add_argument('--seconds', type=float,
+                   default=float(os.environ.get('BENCH_REALTIME_SECONDS', '60')),
+                   help='simulated seconds (s)')
+    p.add_argument('--ramp', action='store_true',
+                   help='300 -> 432 km/h at 2 m/s^2 first (18.3 s)')
+    args = p.parse_args()
+    ramp_s = (V1 - V0) / ACCEL
+    params = {'mode': 'realtime', 'duration': args.seconds}
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.ramp:
+            if args.seconds < ramp_s:
+                p.error(f'--ramp needs --seconds >= {ramp_s:.2f}')
+            profile = os.path.join(tmp, 'ramp.csv')
+            with open(profile, 'w', encoding='utf-8') as fh:
+                fh.write(f'time_s,speed_m_s\n0,{V0!r}\n{ramp_s!r},{V1!r}\n')
+            params.update(speed_profile=profile, max_acceleration=ACCEL)
+        s = run_sim(params, domain(), timeout=3600 + 2 * args.seconds)
+    print(json.dumps({'bench': 'realtime_jitter', 'ramp': args.ramp,
                       'p99_lateness_ms': round(s['p99_lateness_ms'], 3),
                       'drift_ms': round(s['drift_ms'], 3), 'late_steps': s['late_steps'],
+                      'late_fraction': round(s['late_steps'] / max(s['steps'], 1), 5),
                       'max_lateness_ms': round(s['max_lateness_ms'], 3),
                       'real_time_factor': round(s['real_time_factor'], 3),
-                      'target_ms': 1.0, 'sim_seconds': SIM_SECONDS}))
+                      'kernel_load_s': round(s['kernel_load_s'], 3),
+                      'target_ms': 1.0, 'sim_seconds': args.seconds}))
 
 
 if __name__ == '__main__':
