@@ -23,7 +23,7 @@ BASE = load_scenario('transrapid_shanghai').with_values(**{
 
 
 def _run(st, steps=60, dv=0.002):
-    """Return the outputs of ``steps`` steps, the speed up by ``dv`` (m/s) a step from the tenth."""
+    """Return the outputs of ``steps`` steps, the speed up by ``dv`` (m/s) a step from step 10."""
     rows = []
     for k in range(steps):
         o = st.step(speed=st.V + dv if k >= 10 else None)
