@@ -131,11 +131,11 @@ def test_dense_solve_with_partial_pivoting_and_singular_matrix():
     J[0, 0] = 0.0  # needs a row swap
     rhs = rng.standard_normal(8)
     x, work = np.zeros(8), np.zeros(8)
-    assert compiled._solve8(J.copy(), rhs, x, work)
+    assert compiled.dense_solve(J.copy(), rhs, x, work)
     expected = np.linalg.solve(J, rhs)  # to round-off relative to the solution's size
     np.testing.assert_allclose(x, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
     J[:, 3] = 0.0
-    assert not compiled._solve8(J.copy(), rhs, x, work)
+    assert not compiled.dense_solve(J.copy(), rhs, x, work)
 
 
 # ------------------------------------------------------------------ the stepper, both ways

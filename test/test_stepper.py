@@ -1,8 +1,5 @@
 """The coupled vehicle-guideway stepper: equilibrium, statics, excitation, inputs, failure."""
 
-import numpy as np
-import pytest
-
 from maglev_sim_ros.core.fem import LandFixedGuideway
 from maglev_sim_ros.core.magnet import MagnetModel
 from maglev_sim_ros.core.params import load_scenario
@@ -10,6 +7,8 @@ from maglev_sim_ros.core.simulation import make_stepper, run, start_position
 from maglev_sim_ros.core.stepper import (CoupledStepper, GapClosedError, SimulationError,
                                          StepInputError)
 from maglev_sim_ros.core.vehicle import VehicleModel
+import numpy as np
+import pytest
 
 
 def shanghai(**values):
@@ -86,7 +85,8 @@ def _gap_response_rigid(sc, omega, lam):
     pytest.param(100.0, 2e-3, 6.0, 0.005, (0.0, 0.1), marks=pytest.mark.slow)])
 def test_irregularity_on_rigid_guideway_matches_frequency_response(lam, dt, duration, rtol,
                                                                    band):
-    """Short waves: the magnet cannot follow, the gap follows the profile; long: it follows.
+    """
+    Short waves: the magnet cannot follow, the gap follows the profile; long: it follows.
 
     The simulated steady-state gap amplitude equals the closed-form frequency response of
     the linearised vehicle (Eq. 5 with the control law), taken over the last full period
@@ -154,7 +154,8 @@ def test_out_of_range_currents_clipped_and_counted():
 
 
 def test_external_currents_equal_to_internal_reproduce_internal_run():
-    """Feeding back the currents the built-in law produced gives the same trajectory.
+    """
+    Feeding back the currents the built-in law produced gives the same trajectory.
 
     Only over a short horizon: open-loop currents leave the levitation unstable (next test),
     so round-off differences grow like exp(44 t).
@@ -171,7 +172,8 @@ def test_external_currents_equal_to_internal_reproduce_internal_run():
 
 
 def test_open_loop_currents_diverge_at_the_unstable_eigenvalues():
-    """Constant nominal currents: the attraction's negative stiffness -C_h is unstable.
+    """
+    Constant nominal currents: the attraction's negative stiffness -C_h is unstable.
 
     On a rigid guideway the linearised vehicle with each magnet held by -C_h has unstable
     bogie modes: bogie bounce (both magnets of a bogie in phase, about 85 /s) and bogie
@@ -270,8 +272,12 @@ def test_reset_reproduces_a_fresh_stepper_exactly():
 
 
 def test_per_span_operator_reuse_survives_long_distances():
-    """Far down the line (s ~ 1e6 m) the position's round-off would shift the phase key;
-    compensated summation keeps every span after the first on cached operators."""
+    """
+    Far down the line the operators of every span after the first come from the cache.
+
+    At s ~ 1e6 m the position's round-off would shift the phase key; compensated summation
+    keeps every span after the first on cached operators.
+    """
     sc = load_scenario('transrapid_shanghai')
     st = make_stepper(sc)
     st.reset(s0=1.0e6 + 12.5)
@@ -283,9 +289,13 @@ def test_per_span_operator_reuse_survives_long_distances():
 
 
 def test_a_speed_change_neither_reuses_nor_evicts_the_constant_speed_operators():
-    """While the speed changes no configuration repeats: nothing is looked up or kept, so
-    the phases of the constant speed before survive, and caching resumes at the new one
-    (the moving frame's key is (node offset, joint place, V, A))."""
+    """
+    A speed change keeps the constant speed's cached phases, and caching resumes after.
+
+    While the speed changes no configuration repeats: nothing is looked up or kept, so the
+    phases of the constant speed before survive, and caching resumes at the new one (the
+    moving frame's key is (node offset, joint place, V, A)).
+    """
     st = make_stepper(load_scenario('transrapid_shanghai'))
     for _ in range(400):  # more than one span: every phase cached, then reused
         st.step()

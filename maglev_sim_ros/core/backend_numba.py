@@ -1,10 +1,12 @@
-"""The compiled back-end of the coupled step: marshals the stepper's state into the records
-of :func:`.compiled.advance` and turns its status into the stepper's errors.
+"""
+The compiled back-end of the coupled step.
 
-Offers what :class:`.backend_numpy.NumpyBackend` offers: ``entry(op, kept)`` (what the
-cache keeps of an operator: the guideway's band parts, factors of the effective matrix
-without pivoting where they are accurate, the rows; see :class:`.compiled.KernelOperator`)
-and ``advance(...)`` (one step, committed through the stepper).
+It marshals the stepper's state into the records of :func:`.compiled.advance` and turns
+its status into the stepper's errors. It offers what :class:`.backend_numpy.NumpyBackend`
+offers: ``entry(op, kept)`` (what the cache keeps of an operator: the guideway's band
+parts, factors of the effective matrix without pivoting where they are accurate, the rows;
+see :class:`.compiled.KernelOperator`) and ``advance(...)`` (one step, committed through
+the stepper).
 """
 
 from __future__ import annotations
@@ -15,13 +17,16 @@ import numpy as np
 
 from . import compiled, laws
 from .operators import GuidewayOperator, kept_rows
-from .step_io import N_MAGNETS, GapClosedError, NonFiniteStateError, fill_scalar_outputs
+from .step_io import fill_scalar_outputs, GapClosedError, N_MAGNETS, NonFiniteStateError
 
 
 class KernelEntry(NamedTuple):
-    """What the compiled back-end keeps of one guideway operator: the kernel's
-    :class:`.compiled.KernelOperator` (``op``), and whether the guideway has a
-    mid-span row (else its mid-span displacement is asked for after the step)."""
+    """
+    What the compiled back-end keeps of one guideway operator.
+
+    The kernel's :class:`.compiled.KernelOperator` (``op``), and whether the guideway has
+    a mid-span row (else its mid-span displacement is asked for after the step).
+    """
 
     op: compiled.KernelOperator
     has_mid: bool
@@ -70,11 +75,14 @@ class CompiledBackend:
 
     # ------------------------------------------------------------------ operators
     def entry(self, op: GuidewayOperator, kept: bool) -> KernelEntry:
-        """The kernel's operator record for ``op``, in one memory layout for every call
-        (so that the kernel compiles once): factors in Fortran order, the rest C-ordered
-        (the band parts already are). The unpivoted factors (faster to solve with,
-        smaller to keep) are worth their own factorisation only for an operator that is
-        kept or never changes."""
+        """
+        Return the kernel's operator record for ``op``.
+
+        One memory layout for every call (so that the kernel compiles once): factors in
+        Fortran order, the rest C-ordered (the band parts already are). The unpivoted
+        factors (faster to solve with, smaller to keep) are worth their own factorisation
+        only for an operator that is kept (``kept``) or never changes.
+        """
         st = self.st
         constant = st.builder.constant_lu is not None
         if kept:
@@ -87,9 +95,12 @@ class CompiledBackend:
         return self._kernel_operator(op, st.guideway.band_parts(), factors)
 
     def _kernel_operator(self, op, parts, factors) -> KernelEntry:
-        """The record with the matrices given by the guideway's
-        :class:`~.guideway_base.BandParts` ``parts`` and the effective matrix by
-        ``factors``."""
+        """
+        Return the record of ``op`` with the given band parts and factors.
+
+        The matrices are given by the guideway's :class:`~.guideway_base.BandParts`
+        ``parts`` and the effective matrix by ``factors`` (``(lu, piv)``).
+        """
         st = self.st
         gw = st.guideway
         mid = self._no_mid if op.mid_rows is None else (
@@ -118,12 +129,15 @@ class CompiledBackend:
             *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid), op.mid_rows is not None)
 
     def _factors(self, op: GuidewayOperator):
-        """``(lu, piv)`` the kernel solves with: the effective matrix factored without
-        pivoting (:func:`compiled.band_lu_factor`, ``kl + ku + 1`` rows, empty ``piv``),
-        if its multipliers stay below :data:`compiled.MAX_MULTIPLIER` and its response to
-        the magnet forces ``S^-1 N`` matches LAPACK's ``Xn`` to :attr:`factor_check_tol`;
-        else LAPACK's partially pivoted ``lu, piv``. Matrices that never change are
-        factored once."""
+        """
+        Return the factors ``(lu, piv)`` the kernel solves with.
+
+        The effective matrix factored without pivoting (:func:`compiled.band_lu_factor`,
+        ``kl + ku + 1`` rows, empty ``piv``), if its multipliers stay below
+        :data:`compiled.MAX_MULTIPLIER` and its response to the magnet forces ``S^-1 N``
+        matches LAPACK's ``Xn`` to :attr:`factor_check_tol`; else LAPACK's partially
+        pivoted ``lu, piv``. Matrices that never change are factored once.
+        """
         st = self.st
         constant = st.builder.constant_lu is not None
         if constant and self._const_factors is not None:
@@ -147,9 +161,14 @@ class CompiledBackend:
 
     # ------------------------------------------------------------------ step
     def advance(self, op: KernelEntry, z, t1, currents, step) -> None:
-        """One step in one compiled call, committed through ``st.commit``; ``step`` is the
-        stepper's :class:`~.stepper.StepMotion` (end time, position, speed, clipped given
-        currents)."""
+        """
+        Advance one step in one compiled call, committed through ``st.commit``.
+
+        ``op``: the :class:`KernelEntry`; ``z``: the irregularity (m) under the magnets at
+        the step's end ``t1`` (s); ``currents``: the given coil currents (A), or None for
+        the control law; ``step``: the stepper's :class:`~.stepper.StepMotion` (end time,
+        position, speed, clipped given currents).
+        """
         st = self.st
         u1, ud1, udd1 = st._spare
         q1, qd1, qdd1 = self._spare_v
@@ -177,7 +196,7 @@ class CompiledBackend:
         fill_scalar_outputs(st, n_clip, int(ints[1]), mid)
 
     def _error(self, status: int, t1: float):
-        """The stepper's error for a status of :func:`compiled.advance` at ``t1`` (s)."""
+        """Return the stepper's error for a status of :func:`compiled.advance` at ``t1`` (s)."""
         if status == compiled.SINGULAR_NEWTON:
             return NonFiniteStateError(t1, 'magnet force Newton matrix (singular)')
         if status == compiled.NONFINITE_FORCES:

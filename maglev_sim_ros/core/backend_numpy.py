@@ -1,4 +1,5 @@
-"""The NumPy back-end of the coupled step: the reference implementation of its algebra.
+"""
+The NumPy back-end of the coupled step: the reference implementation of its algebra.
 
 After the guideway operator is known (:mod:`.operators`), one step is: the guideway's
 history right-hand side (BLAS band products) and its solve (LAPACK ``dgbtrs``), the
@@ -20,7 +21,7 @@ from scipy.linalg.lapack import dgesv as _gesv
 
 from . import laws
 from .operators import GuidewayOperator, kept_rows
-from .step_io import N_MAGNETS, GapClosedError, NonFiniteStateError, fill_outputs
+from .step_io import fill_outputs, GapClosedError, N_MAGNETS, NonFiniteStateError
 
 
 class NumpyBackend:
@@ -40,8 +41,12 @@ class NumpyBackend:
         self._eye = np.eye(N_MAGNETS)
 
     def entry(self, op: GuidewayOperator, kept: bool) -> GuidewayOperator:
-        """``op`` itself, or for the cache a copy with its bands in Fortran order (BLAS
-        dgbmv takes that as is; it copies a C-ordered band every call)."""
+        """
+        Return ``op`` itself, or for the cache (``kept``) a copy of its own.
+
+        The copy has its bands in Fortran order (BLAS dgbmv takes that as is; it copies a
+        C-ordered band every call) and its rows copied.
+        """
         if not kept:
             return op
         f = np.asfortranarray
@@ -49,11 +54,13 @@ class NumpyBackend:
                                       K=f(op.K).copy(), G=f(op.G).copy())
 
     def advance(self, op: GuidewayOperator, z, t1, currents, step) -> None:
-        """One step with the operator ``op``, irregularity ``z`` (m) under the magnets at
-        the step's end ``t1`` (s) and the given ``currents`` (A, or None: control law),
-        committed through ``st.commit`` (``step``: the stepper's
-        :class:`~.stepper.StepMotion`), outputs filled. Raises
-        :class:`NonFiniteStateError` or :class:`GapClosedError` (nothing committed).
+        """
+        Advance one step, committed through ``st.commit``, and fill the outputs.
+
+        With the operator ``op``, irregularity ``z`` (m) under the magnets at the step's
+        end ``t1`` (s) and the given ``currents`` (A, or None: control law); ``step``: the
+        stepper's :class:`~.stepper.StepMotion`. Raises :class:`NonFiniteStateError` or
+        :class:`GapClosedError` (nothing committed).
         """
         st = self.st
         x0 = self._guideway_free_response(op)
@@ -90,8 +97,11 @@ class NumpyBackend:
         fill_outputs(st, F, i_mag, n_clip, it, (h, w, z))
 
     def _newton(self, op, y0, w0, vh, ah, z, currents, t1):
-        """Newton's method on the magnet forces from the last step's; returns ``(F,
-        currents, clipped, iterations, converged)``."""
+        """
+        Solve for the magnet forces (N) by Newton's method from the last step's.
+
+        Returns ``(F, currents, clipped, iterations, converged)`` (N, A, bool per magnet).
+        """
         st = self.st
         c = st.weights
         Fv, Fg = st._Fv, op.Fg
@@ -127,7 +137,7 @@ class NumpyBackend:
         return F, i_mag, clipped, it, False
 
     def _vehicle_history(self, q, qd, qdd):
-        """The vehicle's history right-hand side (:func:`.laws.history_weights`)."""
+        """Return the vehicle's history right-hand side (:func:`.laws.history_weights`)."""
         st = self.st
         bm0, bm1, bm2, bc0, bc1, bc2 = laws.history_weights(st.weights)
         r = st._Mv @ (bm0 * q + bm1 * qd + bm2 * qdd)
@@ -137,7 +147,7 @@ class NumpyBackend:
         return r
 
     def _guideway_free_response(self, op):
-        """``S^-1`` times the guideway's history right-hand side (into a kept buffer)."""
+        """Return ``S^-1`` times the guideway's history right-hand side (a kept buffer)."""
         st = self.st
         gw = st.guideway
         if st.momentum:
@@ -148,9 +158,12 @@ class NumpyBackend:
         return x0
 
     def _guideway_history(self, op, u, v, a):
-        """The history with BLAS dgbmv, which reads LAPACK's band layout and accumulates
-        in place (``y = alpha A x + beta y``): two or three band products, no
-        temporaries."""
+        """
+        Return the guideway's Newmark history right-hand side (a kept buffer).
+
+        Computed with BLAS dgbmv, which reads LAPACK's band layout and accumulates in
+        place (``y = alpha A x + beta y``): two or three band products, no temporaries.
+        """
         c = self.st.weights
         bm0, bm1, bm2, bc0, bc1, bc2 = laws.history_weights(c)
         kl, ku = self.st.guideway.kl, self.st.guideway.ku
@@ -169,8 +182,12 @@ class NumpyBackend:
         return r
 
     def _momentum_history(self, op, V):
-        """The momentum scheme's history right-hand side (:meth:`MomentumAlphaCoefficients.
-        history`) with BLAS band products, into the kept buffer."""
+        """
+        Return the momentum scheme's history right-hand side (a kept buffer).
+
+        :meth:`.newmark.MomentumAlphaCoefficients.history` with BLAS band products; ``V``
+        (m/s) the guideway's speed at ``t_{n+af}``.
+        """
         st = self.st
         kl, ku = st.guideway.kl, st.guideway.ku
         tM, tC, tG, tK, c = st.ma.history_vectors(st.u, st.ud, *st._m)
@@ -184,8 +201,12 @@ class NumpyBackend:
         return r
 
     def _momentum_update(self, op, u1, ud1, F) -> None:
-        """``ud1``, and the momentum, its rate and the force vector at ``t_{n+1}`` into the
-        stepper's spare rows (:meth:`MomentumAlphaCoefficients.update`; ``f = N F``)."""
+        """
+        Write the momentum scheme's new state into ``ud1`` and the stepper's spare rows.
+
+        ``ud1``, and the momentum, its rate and the force vector at ``t_{n+1}``
+        (:meth:`.newmark.MomentumAlphaCoefficients.update`; ``f = N F``, ``F`` in N).
+        """
         st = self.st
         ma = st.ma
         gw = st.guideway

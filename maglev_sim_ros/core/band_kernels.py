@@ -287,11 +287,13 @@ def band_lu_solve(lu, kl, ku, piv, b, first=0):
 
 
 @jit
-def _solve8(J, rhs, x, work):
+def dense_solve(J, rhs, x, work):
     """
-    ``x = J^-1 rhs`` by Gaussian elimination with partial pivoting (``J`` overwritten).
+    Solve ``J x = rhs`` by Gaussian elimination with partial pivoting (``J`` overwritten).
 
-    False if ``J`` is singular.
+    For the small dense systems of the step (the 8 x 8 Newton matrix of the magnet
+    forces); ``work`` is scratch of ``len(rhs)``. Returns True, or False if ``J`` is
+    singular (a zero or non-finite pivot; ``x`` then not valid).
     """
     n = rhs.shape[0]
     for i in range(n):

@@ -1,4 +1,5 @@
-"""The coupled step's algebra compiled with Numba: same equations, one call per step.
+"""
+The coupled step's algebra compiled with Numba: same equations, one call per step.
 
 :meth:`~maglev_sim_ros.core.stepper.CoupledStepper.step` spends most of its time in the
 Python interpreter, not in arithmetic: about 150 NumPy calls on arrays of 8 to 1 000
@@ -55,12 +56,14 @@ from typing import NamedTuple
 import numpy as np
 
 from . import laws
+# AVAILABLE, CompileError, MAX_MULTIPLIER, band_lu_factor, remap_momentum and remap_state
+# are not used here: the stepper, its back-ends and the moving frame import them from here
+from .band_kernels import (AVAILABLE, band_lu_factor, band_lu_solve,  # noqa: F401
+                           CompileError, dense_solve, jit, jit_inline, MAX_MULTIPLIER,
+                           parts_matvec2_add, remap_momentum, remap_state,
+                           sparse_matvec2_add)
 from .laws import (control_current_raw, gap, history_weights, is_clipped, magnet_response,
                    momentum_rate, newmark_rates, rate_history)
-from .band_kernels import (AVAILABLE, MAX_MULTIPLIER, CompileError, _solve8,  # noqa: F401
-                           band_lu_factor, band_lu_solve, jit, jit_inline,
-                           parts_matvec2_add,
-                           remap_momentum, remap_state, sparse_matvec2_add)
 
 #: status codes of :func:`advance`
 OK, SINGULAR_NEWTON, NONFINITE_FORCES, GAP_CLOSED, NONFINITE_STATE = 0, 1, 2, 3, 4
@@ -70,7 +73,8 @@ _GAPS_ROW = 8  # which of them holds the gaps
 
 
 class KernelOperator(NamedTuple):
-    """The guideway operator of one configuration as the kernel reads it.
+    """
+    The guideway operator of one configuration as the kernel reads it.
 
     ``TM, TC, TK, TG``: the band parts' templates of ``M, C, K, G`` with the shared column
     ``runs`` and the corrections ``crows, ccols, cvals`` (4 rows; for the momentum scheme
@@ -104,8 +108,12 @@ class KernelOperator(NamedTuple):
 
 
 class VehicleArrays(NamedTuple):
-    """The vehicle's matrices (SI), its effective inverse ``Sv_inv``, ``SvB = Sv_inv B``,
-    ``Fv = B^T Sv_inv B`` and the magnet DOFs ``mdofs``."""
+    """
+    The vehicle's arrays the kernel reads (SI).
+
+    Its matrices ``Mv, Cv, Kv``, gravity force ``gv`` (N), effective inverse ``Sv_inv``,
+    ``SvB = Sv_inv B``, ``Fv = B^T Sv_inv B`` (m/N) and the magnet DOFs ``mdofs``.
+    """
 
     Mv: np.ndarray
     Cv: np.ndarray
@@ -118,9 +126,13 @@ class VehicleArrays(NamedTuple):
 
 
 class Workspace(NamedTuple):
-    """Scratch: ``t`` (``4 n``), ``x0`` (``n``, left holding the free response), ``work``
+    """
+    The kernel's scratch arrays, and where it reports its status.
+
+    ``t`` (``4 n``), ``x0`` (``n``, left holding the free response), ``work``
     (:func:`work_size`), ``ints`` (``[status, iterations, clipped, unconverged, magnet of
-    the smallest gap]``) and ``mid`` (1: the mid-span displacement, m)."""
+    the smallest gap]``) and ``mid`` (1: the mid-span displacement, m).
+    """
 
     t: np.ndarray
     x0: np.ndarray
@@ -142,8 +154,12 @@ class Outputs(NamedTuple):
 
 
 class NewtonSettings(NamedTuple):
-    """Newton's limits: ``max_iter``, ``tol`` (N), ``affine`` (linear force law: the
-    one-step shortcut), ``h_contact`` (m)."""
+    """
+    Newton's limits and the contact gap.
+
+    ``max_iter``, ``tol`` (N), ``affine`` (linear force law: the one-step shortcut),
+    ``h_contact`` (m).
+    """
 
     max_iter: int
     tol: float
@@ -152,9 +168,13 @@ class NewtonSettings(NamedTuple):
 
 
 class KernelState(NamedTuple):
-    """One state of the step: the guideway's ``u, ud, udd`` (in the step's coordinates;
-    ``udd`` unused by the momentum scheme), the vehicle's ``q, qd, qdd`` and ``gm`` (3 x
-    ``n``: the momentum scheme's momentum, its rate and force vector)."""
+    """
+    One state of the step (SI).
+
+    The guideway's ``u, ud, udd`` (in the step's coordinates; ``udd`` unused by the
+    momentum scheme), the vehicle's ``q, qd, qdd`` and ``gm`` (3 x ``n``: the momentum
+    scheme's momentum, its rate and force vector).
+    """
 
     u: np.ndarray
     ud: np.ndarray
@@ -166,9 +186,13 @@ class KernelState(NamedTuple):
 
 
 class StepInputs(NamedTuple):
-    """The step's inputs: irregularity ``z`` (m) and slope ``dz`` under the magnets at the
-    step's end, the speed ``V1`` there and ``Vf`` at ``t_{n+af}`` (m/s), ``currents`` (A;
-    read if ``use_currents``) and ``F`` (N: Newton's start, then the new forces)."""
+    """
+    The step's inputs.
+
+    Irregularity ``z`` (m) and slope ``dz`` under the magnets at the step's end, the speed
+    ``V1`` there and ``Vf`` at ``t_{n+af}`` (m/s), ``currents`` (A; read if
+    ``use_currents``) and ``F`` (N: Newton's start, then the new forces).
+    """
 
     z: np.ndarray
     dz: np.ndarray
@@ -180,7 +204,7 @@ class StepInputs(NamedTuple):
 
 
 def gaps_of(work, n_magnets: int):
-    """The gaps (m) :func:`advance` found when it reported ``GAP_CLOSED`` (a view)."""
+    """Return the gaps (m) :func:`advance` found when it reported ``GAP_CLOSED`` (a view)."""
     o = n_magnets * n_magnets + _GAPS_ROW * n_magnets
     return work[o:o + n_magnets]
 
@@ -192,8 +216,12 @@ def work_size(n_magnets: int) -> int:
 
 @jit_inline
 def _interface(y0, w0, Fv, Fg, F, z, h0, y, w, h):
-    """Under each magnet at forces ``F`` (N): its displacement ``y = y0 - Fv F``, the
-    guideway deflection ``w = w0 + Fg F`` and the gap (:func:`.laws.gap`, m)."""
+    """
+    Write each magnet's displacement, guideway deflection and gap at forces ``F`` (N).
+
+    Under each magnet: its displacement ``y = y0 - Fv F``, the guideway deflection ``w =
+    w0 + Fg F`` and the gap ``h`` (:func:`.laws.gap`), all in m.
+    """
     for k in range(F.shape[0]):
         s = y0[k]
         sw = w0[k]
@@ -207,8 +235,12 @@ def _interface(y0, w0, Fv, Fg, F, z, h0, y, w, h):
 
 @jit_inline
 def _magnet_law(fl, cg, h, yd, ydd, inp, i_out, clipped, Fh, dF_dh, dF_dy, a0, a1):
-    """:func:`.laws.magnet_response` of each magnet, with ``dF_dy = dF_dh + a1 dF_dv +
-    a0 dF_da``; returns the number of clipped currents."""
+    """
+    Evaluate :func:`.laws.magnet_response` of each magnet; return the clipped currents.
+
+    Writes the currents ``i_out`` (A), ``clipped``, the forces ``Fh`` (N), ``dF_dh`` and
+    ``dF_dy = dF_dh + a1 dF_dv + a0 dF_da`` (N/m); returns the number of clipped currents.
+    """
     n_clip = 0
     feedback = 0.0 if inp.use_currents else 1.0
     for k in range(h.shape[0]):
@@ -228,7 +260,7 @@ def _magnet_law(fl, cg, h, yd, ydd, inp, i_out, clipped, Fh, dF_dh, dF_dy, a0, a
 
 @jit_inline
 def _guideway_free_response(w, mw, op, old, sp):
-    """The guideway's history right-hand side into ``sp.x0`` and its solve with ``S``."""
+    """Write the guideway's history right-hand side into ``sp.x0`` and solve it with ``S``."""
     u, ud, udd, gm = old.u, old.ud, old.udd, old.gm
     n = u.shape[0]
     t, x0 = sp.t, sp.x0
@@ -267,8 +299,12 @@ def _guideway_free_response(w, mw, op, old, sp):
 
 @jit_inline
 def _vehicle_free_response(w, veh, old, new, y0, vh, ah):
-    """The vehicle's free response ``Sv^-1 (g_v + history)`` into ``new.q`` (its history
-    parked in ``new.qd``), and under the magnets ``y0`` and the rate histories."""
+    """
+    Write the vehicle's free response into ``new.q``, and its values under the magnets.
+
+    ``Sv^-1 (g_v + history)`` into ``new.q`` (the history parked in ``new.qd``), and under
+    the magnets ``y0`` (m) and the rate histories ``vh``, ``ah``.
+    """
     q, qd, qdd = old.q, old.qd, old.qdd
     nv = q.shape[0]
     bm0, bm1, bm2, bc0, bc1, bc2 = history_weights(w)
@@ -293,8 +329,12 @@ def _vehicle_free_response(w, veh, old, new, y0, vh, ah):
 
 @jit_inline
 def _affine_exact(cg, inp, y0, w0, Fv, Fg, vh, ah, a0, a1, y, w, h, i_new, tmp):
-    """Linear law, control law: one Newton step is exact unless a current clips at the
-    result. True (and the currents in ``i_new``) when none does."""
+    """
+    Tell whether the linear law's one Newton step is exact under the control law.
+
+    It is unless a current clips at the result: True (and the currents, A, in ``i_new``)
+    when none does.
+    """
     F = inp.F
     _interface(y0, w0, Fv, Fg, F, inp.z, cg.h0, y, w, h)
     for k in range(F.shape[0]):
@@ -309,8 +349,11 @@ def _affine_exact(cg, inp, y0, w0, Fv, Fg, vh, ah, a0, a1, y, w, h, i_new, tmp):
 
 @jit_inline
 def _newton(w, fl, cg, ns, veh, op, sp, inp, vec, J):
-    """Newton's method on the magnet forces ``inp.F`` (in place); returns ``(status,
-    iterations, clipped currents, converged)``."""
+    """
+    Solve for the magnet forces ``inp.F`` (N, in place) by Newton's method.
+
+    Returns ``(status, iterations, clipped currents, converged)``.
+    """
     a0, a1 = w.a0, w.a1
     F, nm = inp.F, inp.F.shape[0]
     w0, y0, vh, ah, Fh, dF_dh, dF_dy, delta = vec[0], vec[1], vec[2], vec[3], vec[4], \
@@ -331,7 +374,7 @@ def _newton(w, fl, cg, ns, veh, op, sp, inp, vec, J):
                 J[k, j] = dF_dy[k] * veh.Fv[k, j] + dF_dh[k] * op.Fg[k, j]
             J[k, k] += 1.0
             rowtmp[k] = Fh[k] - F[k]
-        if not _solve8(J, rowtmp, delta, dF_dy):
+        if not dense_solve(J, rowtmp, delta, dF_dy):
             return SINGULAR_NEWTON, it, n_clip, False
         worst = 0.0
         total = 0.0
@@ -352,9 +395,14 @@ def _newton(w, fl, cg, ns, veh, op, sp, inp, vec, J):
 
 @jit_inline
 def _guideway_update(w, mw, op, old, new, inp, sp):
-    """The guideway's new state: ``u1 = x0 + S^-1 N F`` (a second solve, which costs what
-    reading a stored ``S^-1 N`` would and keeps the cached operator a third smaller),
-    then its rates (Newmark) or momentum, rate and force vector (momentum scheme)."""
+    """
+    Write the guideway's new state into ``new``; return the sum of ``u1`` and ``ud1``.
+
+    ``u1 = x0 + S^-1 N F`` (a second solve, which costs what reading a stored ``S^-1 N``
+    would and keeps the cached operator a third smaller), then its rates (Newmark) or
+    momentum, rate and force vector (momentum scheme). The sum is the caller's finiteness
+    check.
+    """
     u, ud, udd, u1, ud1, udd1 = old.u, old.ud, old.udd, new.u, new.ud, new.udd
     F, idx, vals = inp.F, op.idx, op.vals
     n = u.shape[0]
@@ -400,7 +448,7 @@ def _guideway_update(w, mw, op, old, new, inp, sp):
 
 @jit_inline
 def _outputs(veh, op, new, inp, out, sp, h, wd, i_new):
-    """The per-magnet outputs and the mid-span displacement of the new state."""
+    """Write the per-magnet outputs and the mid-span displacement (m) of the new state."""
     u1, ud1 = new.u, new.ud
     for k in range(inp.F.shape[0]):
         d = veh.mdofs[k]
@@ -430,8 +478,11 @@ RECORDS = (laws.StepWeights, laws.MomentumWeights, laws.ForceLaw, laws.ControlGa
 
 
 def _record_bounds() -> tuple:
-    """Where each record of :data:`RECORDS` begins and ends in :func:`advance`'s
-    arguments: ``(begin_0, end_0, begin_1, ...)``."""
+    """
+    Return where each record of :data:`RECORDS` begins and ends in the arguments.
+
+    ``(begin_0, end_0, begin_1, ...)``, indices into :func:`advance`'s arguments.
+    """
     out, start = [], 0
     for record in RECORDS:
         out += [start, start + len(record._fields)]
@@ -447,14 +498,18 @@ N_FIELDS = _E11
 
 
 def fields(*records) -> tuple:
-    """The arguments of :func:`advance` for one record of each of :data:`RECORDS` (each
-    a NamedTuple, or a plain tuple of its fields), in that order."""
+    """
+    Return the arguments of :func:`advance` for one record of each of :data:`RECORDS`.
+
+    Each record a NamedTuple, or a plain tuple of its fields, in that order.
+    """
     return tuple(x for r in records for x in r)
 
 
 @jit
 def advance(*f):
-    """One step after the guideway operator is known; see the module docstring.
+    """
+    Advance one step after the guideway operator is known; see the module docstring.
 
     The arguments are the fields of the records of :data:`RECORDS`, one after another
     (:func:`fields`; the kernel rebuilds the records): ``weights``

@@ -1,4 +1,5 @@
-"""The moving frame's joint patch: pure functions of ``(xi, h, rho_A, EI)``.
+"""
+The moving frame's joint patch: pure functions of ``(xi, h, rho_A, EI)``.
 
 One job: everything about the two-element patch ``[-h, h]`` around the node nearest a joint
 (``h`` the element length, m; the joint at ``y = xi h`` from that node, ``-1/2 <= xi <
@@ -41,17 +42,18 @@ _R_ONLY.setflags(write=False)
 
 
 def enrichment_part(block):
-    """The enrichment's row and column of a 7x7 patch block (the mesh part zeroed)."""
+    """Return the enrichment's row and column of a 7x7 patch block (the mesh part zeroed)."""
     return block * ENRICHMENT_MASK
 
 
-def element_curvature_rate_matrix(EI, l):
+def element_curvature_rate_matrix(EI, l):  # noqa: E741 (l: element length, as in beam.py)
     """``de = integral EI N''^T N''' dX`` (4x4, not symmetric; ``int N'' = [0, -1, 0, 1]``)."""
     return EI * np.outer([0.0, -1.0, 0.0, 1.0], beam.hermite_shape_d3(0.5, l))
 
 
 def patch_functions(y, xi, h):
-    """Enrichment functions on the patch ``[-h, h]`` around the joint's nearest node.
+    """
+    Return the enrichment functions on the patch ``[-h, h]`` around the joint's nearest node.
 
     ``y`` (m, array) relative to that node, joint at ``xi h``. Returns a dict of arrays:
     ``psi`` (m/rad), ``psi_j = d psi / d x_joint``, ``P2 = P''`` (so the regular curvature
@@ -87,7 +89,10 @@ def patch_nodal_data(xi, h):
 
 
 def mesh_rows(y, h):
-    """Mesh shape functions of the patch's 6 node DOFs at ``y`` (array): (N, N1, N2, N3).
+    """
+    Return the mesh shape functions of the patch's 6 node DOFs at ``y``: (N, N1, N2, N3).
+
+    ``y`` (m, array) relative to the patch's centre node, ``h`` (m) the element length.
 
     Patch DOF order: 0 w_{n-1}, 1 th_{n-1}, 2 w_n, 3 th_n, (4 r), 5 w_{n+1}, 6 th_{n+1}.
     Returned arrays have shape (7, len(y)) with row 4 zero. A point at the node (``y =
@@ -120,7 +125,11 @@ def zero_rows(xi, h):
 
 
 def patch_integrals(xi, h, rho_A, EI):
-    """7x7 patch integrals of the enriched element (mesh-mesh part included).
+    """
+    Return the 7x7 patch integrals of the enriched element (mesh-mesh part included).
+
+    ``xi`` the joint's place in the patch, ``h`` (m) the element length, ``rho_A`` (kg/m)
+    the girder's mass per length, ``EI`` (N m^2) its bending stiffness.
 
     Returns a dict with ``M, G, H, Mj, Gj, K, D`` (see :mod:`~maglev_sim_ros.core.mem`;
     ``Mj = dM/dx_joint``, ``Gj = dG/dx_joint``; ``K`` without ``k_c``).
@@ -179,21 +188,26 @@ def point_rows_patch(y, xi, h):
 
 
 def patch_vector(xi, h, rho_A, EI):
-    """The patch integrals (:data:`PATCH_KEYS`, 7x7 each) and the rows ``(phi, b)`` at the
-    joint itself, flattened into one vector of 357 numbers (what :class:`PatchTable` fits)."""
-    I = patch_integrals(xi, h, rho_A, EI)
+    """
+    Return the patch integrals and the rows at the joint as one vector of 357 numbers.
+
+    The integrals of :data:`PATCH_KEYS` (7x7 each, :func:`patch_integrals`) and the rows
+    ``(phi, b)`` at the joint itself, flattened (what :class:`PatchTable` fits).
+    """
+    integrals = patch_integrals(xi, h, rho_A, EI)
     phi, b = point_rows_patch(xi * h, xi, h)
-    return np.concatenate([I[k].ravel() for k in PATCH_KEYS] + [phi, b])
+    return np.concatenate([integrals[k].ravel() for k in PATCH_KEYS] + [phi, b])
 
 
 @dataclass(frozen=True, eq=False)
 class PatchTable:
-    """Exact polynomial tables (degree 9 in xi, one per side of the node) of every patch
-    integral and of the rows at the joint.
+    """
+    Exact polynomial tables of every patch integral and of the rows at the joint.
 
-    The entries are polynomials of degree <= 7 in xi on [-1/2, 0) and [0, 1/2), so the
-    fit reproduces the quadrature to round-off (checked in the tests) and an evaluation
-    costs one small matrix-vector product.
+    One table per side of the node, of degree 9 in xi. The entries are polynomials of
+    degree <= 7 in xi on [-1/2, 0) and [0, 1/2), so the fit reproduces the quadrature to
+    round-off (checked in the tests) and an evaluation costs one small matrix-vector
+    product.
     """
 
     #: ``((centre, coefficients), ...)`` for ``xi < 0`` and ``xi >= 0``
@@ -202,14 +216,17 @@ class PatchTable:
 
     @classmethod
     def fit(cls, h, rho_A, EI, degree=9):
-        """The table for elements of ``h`` (m), ``rho_A`` (kg/m), ``EI`` (N m^2)."""
+        """Return the table for elements of ``h`` (m), ``rho_A`` (kg/m), ``EI`` (N m^2)."""
         return cls.of(lambda xi: patch_vector(xi, h, rho_A, EI), degree)
 
     @classmethod
     def of(cls, function, degree=9):
-        """The table of ``function(xi)`` (a vector), a polynomial of degree <= ``degree``
-        on each side of ``xi = 0`` (``pieces[k][1]`` holds its coefficients in the
-        variable ``(xi - centre) / 0.25``)."""
+        """
+        Return the table of ``function(xi)`` (a vector).
+
+        A polynomial of degree <= ``degree`` on each side of ``xi = 0`` (``pieces[k][1]``
+        holds its coefficients in the variable ``(xi - centre) / 0.25``).
+        """
         n = 16
         z = np.cos(np.pi * (np.arange(n) + 0.5) / n)           # Chebyshev points in (-1, 1)
         Vz = np.vander(z, degree + 1, increasing=True)
@@ -229,18 +246,21 @@ class PatchTable:
         return out, vec[343:350], vec[350:357]
 
 
-def joint_blocks(I, phi, b, V, A, alpha_0, alpha_1, k_c, k_b_support, c_b_support,
+def joint_blocks(integrals, phi, b, V, A, alpha_0, alpha_1, k_c, k_b_support, c_b_support,
                  momentum_form):
-    """7x7 blocks ``(M, C, K, K_static, G)`` one joint adds at speed ``V`` (m/s) and
-    acceleration ``A`` (m/s^2): its enrichment's rows and columns of the patch integrals
-    ``I`` plus the joint spring ``k_c`` (N m/rad) and the bearing at the joint (``k_b_support``
-    N/m, dashpot ``c_b_support`` N s/m, rows ``phi``, ``b`` of :func:`point_rows_patch`),
-    with Rayleigh's ``alpha_0`` (1/s), ``alpha_1`` (s). ``momentum_form``: leave out what
+    """
+    Return the 7x7 blocks ``(M, C, K, K_static, G)`` one joint adds.
+
+    At speed ``V`` (m/s) and acceleration ``A`` (m/s^2): its enrichment's rows and columns
+    of the patch ``integrals`` (:func:`patch_integrals`) plus the joint spring ``k_c`` (N
+    m/rad) and the bearing at the joint (``k_b_support`` N/m, dashpot ``c_b_support`` N
+    s/m, rows ``phi``, ``b`` of :func:`point_rows_patch`), with Rayleigh's ``alpha_0``
+    (1/s), ``alpha_1`` (s). ``momentum_form``: leave out what
     the momentum form's momentum carries, ``M' = -V Mj``, ``-V G' = V^2 Gj`` and the ``-A G``
     of a changing speed (:class:`~maglev_sim_ros.core.newmark.MomentumAlphaCoefficients`).
     """
-    Mr, Gr, Hr, Kr, Dr = (enrichment_part(I[k]) for k in ('M', 'G', 'H', 'K', 'D'))
-    Mj, Gj = I['Mj'], I['Gj']
+    Mr, Gr, Hr, Kr, Dr = (enrichment_part(integrals[k]) for k in ('M', 'G', 'H', 'K', 'D'))
+    Mj, Gj = integrals['Mj'], integrals['Gj']
     a0, a1, kc, kbt, cb = alpha_0, alpha_1, k_c, k_b_support, c_b_support
     er = _R_ONLY
     PP = np.outer(phi, phi)
@@ -253,7 +273,8 @@ def joint_blocks(I, phi, b, V, A, alpha_0, alpha_1, k_c, k_b_support, c_b_suppor
 
 
 def remap_coefficients(offs, dF, xi_old, h):
-    """Change-of-variables data of a remap by ``dF`` nodes, flattened ``(d, dd)``.
+    """
+    Return the change-of-variables data of a remap by ``dF`` nodes, flattened ``(d, dd)``.
 
     ``d[i]``: ``P_hat(new node) - P_hat(old node)`` (value, slope) at the node ``old +
     offs[i]``, with the joint where it was at the state's time (``xi_old`` in its old
