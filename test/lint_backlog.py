@@ -14,15 +14,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 NOT_YET_CLEAN = (
-    # maglev_sim_ros/core/
-    # (these came with the stepper's redesign, written before the linters ran)
-    'maglev_sim_ros/core/operators.py',
-    'maglev_sim_ros/core/stepper.py',
     # maglev_sim_ros/tools/
     'maglev_sim_ros/tools/analyze.py',
     'maglev_sim_ros/tools/study.py',
     # test/
-    'test/test_analyze.py', 'test/test_compiled.py',
+    'test/test_analyze.py',
 )
 
 

@@ -80,11 +80,11 @@ def test_each_part_of_one_operator_matches_the_lapack_path():
         if k % 7:
             continue
         gw = st.guideway
-        extra = st.affine._bearings(gw.layout, gw.kinematics) is not None
+        extra = st.affine.bearings_outside_patches()
         seen['extra'] += extra
         seen['xi<0' if gw.kinematics.xi < 0 else 'xi>=0'] += 1
-        new = st.affine.entry(st._end, kept=True).op
-        old = st.backend.entry(st.builder.build(st._end, st.t), kept=False).op
+        new = st.affine.entry(st.step_end, kept=True).op
+        old = st.backend.entry(st.builder.build(st.step_end, st.t), kept=False).op
         assert isinstance(new, KernelOperator) and isinstance(old, KernelOperator)
         for name in ('TM', 'TC', 'TK', 'TG', 'cvals', 'vals', 'rvv', 'rvu', 'mid_vals',
                      'Fg'):
@@ -141,6 +141,6 @@ def test_the_operator_cache_holds_at_most_its_bytes_and_drops_the_oldest():
     # their own ~110 kB: the factors, 72 kB, the corrections and rows)
     st = make_stepper(BASE)
     st.warm_up(max_wall_s=60.0)
-    c = st._cache
-    assert len(c) == 300 and 300 < c.limit <= 600
+    c = st.operator_cache_info()
+    assert c.size == 300 and 300 < c.limit <= 600
     assert 50e3 < c.entry_bytes < 50e6 / 300, c.entry_bytes

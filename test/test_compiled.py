@@ -1,4 +1,5 @@
-"""The compiled step (core/compiled.py) against LAPACK, NumPy and the NumPy path of the stepper.
+"""
+The compiled step (core/compiled.py) against LAPACK, NumPy and the NumPy path of the stepper.
 
 The NumPy path is the reference: both kernels run the same scenarios and must give the same
 outputs to round-off. Undamped Newmark carries round-off forward like a random walk, so
@@ -13,16 +14,15 @@ import os
 import subprocess
 import sys
 
-import numpy as np
-import pytest
-from scipy.linalg import lapack
-from scipy.linalg.blas import dgbmv
-
 from maglev_sim_ros.core import compiled
 from maglev_sim_ros.core.guideway_base import BandParts
 from maglev_sim_ros.core.params import load_scenario
 from maglev_sim_ros.core.simulation import make_guideway, start_position
 from maglev_sim_ros.core.stepper import CoupledStepper, GapClosedError
+import numpy as np
+import pytest
+from scipy.linalg import lapack
+from scipy.linalg.blas import dgbmv
 
 pytestmark = pytest.mark.skipif(not compiled.AVAILABLE, reason='numba is not installed')
 
@@ -30,8 +30,12 @@ rng = np.random.default_rng(7)
 
 
 def _random_parts(kl, ku, n, p, runs, n_corr):
-    """Band parts with random templates of ``p`` columns, the given runs and corrections
-    (some entries repeated), and the full bands they stand for."""
+    """
+    Return random band parts and the full bands they stand for.
+
+    Random templates of ``p`` columns, the given runs and corrections (some entries
+    repeated).
+    """
     T = tuple(rng.standard_normal((kl + ku + 1, p)) for _ in range(3))
     rows = rng.integers(0, n, n_corr)
     cols = np.clip(rows + rng.integers(-kl, ku + 1, n_corr), 0, n - 1)
@@ -43,8 +47,12 @@ def _random_parts(kl, ku, n, p, runs, n_corr):
 
 @pytest.mark.parametrize('kl, ku', [(4, 4), (3, 1), (0, 2)])
 def test_band_parts_products_match_blas_dgbmv(kl, ku):
-    """y += alpha (A x + B z) from templates, runs and corrections, against dgbmv on the
-    full bands (runs that wrap round the template, one that starts mid-template)."""
+    """
+    The band parts' products agree with BLAS dgbmv on the full bands.
+
+    ``y += alpha (A x + B z)`` from templates, runs and corrections, against dgbmv on the
+    full bands (runs that wrap round the template, one that starts mid-template).
+    """
     n, p = 57, 13
     runs = [[0, 10, 3], [10, 23, 0], [23, 36, 0], [36, 37, 12], [37, 50, 0], [50, 57, 2]]
     parts, (A, B, K) = _random_parts(kl, ku, n, p, runs, 40)
@@ -106,8 +114,12 @@ def test_unpivoted_band_lu_solves_a_dominant_matrix_and_reports_its_growth(kl, k
 
 @pytest.mark.parametrize('n', [8, 9, 57, 1005])
 def test_unpivoted_solve_of_the_moving_frame_band_from_any_first_row(n):
-    """kl = ku = 4 takes a register-window substitution; it must solve like LAPACK for any
-    size and any first nonzero row of the right-hand side (the second solve's shortcut)."""
+    """
+    The unpivoted band solve with kl = ku = 4 agrees with LAPACK.
+
+    ``kl = ku = 4`` takes a register-window substitution; it must solve like LAPACK for any
+    size and any first nonzero row of the right-hand side (the second solve's shortcut).
+    """
     kl = ku = 4
     ab = rng.standard_normal((kl + ku + 1, n))
     ab[ku] += 30.0
@@ -155,8 +167,12 @@ def _outputs(o):
 
 
 def _delayed_law_with_spikes(k, st):
-    """An external controller: the built-in law one step late, a wobble, and a spike above
-    i_max every 97 steps (clipped)."""
+    """
+    Return the currents (A) of an external controller at step ``k``.
+
+    The built-in law one step late, a wobble, and a spike above i_max every 97 steps
+    (clipped).
+    """
     i, _ = st.magnets.control_current(st.out.gap - st.h0, st.out.magnet_velocity,
                                       st.out.magnet_acceleration)
     return i + 2.0 * np.sin(0.05 * k + np.arange(8)) + (80.0 if k % 97 == 0 else 0.0)
@@ -243,10 +259,14 @@ json.dump({'err': float((np.abs(a - b) / peak).max()),
 
 
 def test_a_fresh_compilation_reproduces_the_numpy_path(tmp_path):
-    """The kernel compiled from today's source, not loaded from the on-disk cache: Numba's
-    cache does not notice changes in functions inlined from other modules (the laws, the
-    band kernels), so the other tests may run a kernel compiled from older code. Here a
-    new interpreter compiles it into an empty cache directory (NUMBA_CACHE_DIR)."""
+    """
+    The kernel compiled from today's source agrees with the NumPy path.
+
+    Compiled, not loaded from the on-disk cache: Numba's cache does not notice changes in
+    functions inlined from other modules (the laws, the band kernels), so the other tests
+    may run a kernel compiled from older code. Here a new interpreter compiles it into an
+    empty cache directory (NUMBA_CACHE_DIR).
+    """
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # this checkout
     path = os.pathsep.join(p for p in (root, os.environ.get('PYTHONPATH')) if p)
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / 'numba_cache'), PYTHONPATH=path)
@@ -260,13 +280,17 @@ def test_a_fresh_compilation_reproduces_the_numpy_path(tmp_path):
 
 
 def test_the_kernel_solves_with_unpivoted_factors_only_where_they_are_accurate():
-    """Shanghai (bearings 3.2e10 N/m): every phase factored without pivoting, two thirds
+    """
+    The kernel uses unpivoted factors only where they match LAPACK's.
+
+    Shanghai (bearings 3.2e10 N/m): every phase factored without pivoting, two thirds
     of the LAPACK factors' size, its multipliers below 3.5. Tongji (rigid bearings,
     1e20 N/m): the multipliers grow, so phases keep LAPACK's pivoted factors; which of
     them can do without depends on the last digits of the machine's LAPACK (all 120 on
     one machine, 97 of 120 on another), so the test asserts the rule: unpivoted factors
     only with multipliers within MAX_MULTIPLIER. Both kinds reproduce the NumPy path
-    (test_compiled_step_reproduces_the_numpy_path)."""
+    (test_compiled_step_reproduces_the_numpy_path).
+    """
     tongji = load_scenario('tongji_test_line')
     # a span of 50 whole steps (24.7 km/h; the paper's 25 km/h takes 49.5, whose phases
     # never come back, so the cache keeps none of them)
@@ -325,8 +349,12 @@ def test_kernel_choice_is_checked():
 
 
 def test_a_numba_that_cannot_compile_the_kernel_falls_back_to_the_numpy_path(monkeypatch):
-    """An installed Numba of a version this code does not suit fails at the first call,
-    before the kernel runs; the stepper warns and continues on the NumPy path."""
+    """
+    A Numba that cannot compile the kernel leaves the stepper on the NumPy path, warned.
+
+    An installed Numba of a version this code does not suit fails at the first call,
+    before the kernel runs; the stepper warns and continues on the NumPy path.
+    """
     from numba.core.errors import TypingError
 
     def cannot_compile(*args):
@@ -344,8 +372,12 @@ def test_a_numba_that_cannot_compile_the_kernel_falls_back_to_the_numpy_path(mon
 
 @pytest.mark.parametrize('V, A', [(83.3, 0.0), (120.0, -9.0), (-60.0, 4.0)])
 def test_compiled_remap_is_the_numpy_remap_bit_for_bit(V, A):
-    """The moving frame's remap (node crossings of the joints, either direction) applied by
-    the compiled helper and by NumPy from the same plans: identical states."""
+    """
+    The compiled remap gives the NumPy remap's states bit for bit.
+
+    The moving frame's remap (node crossings of the joints, either direction) applied by
+    the compiled helper and by NumPy from the same plans: identical states.
+    """
     sc = BASE.with_values(**{'simulation.speed': abs(V)})
     models = [make_guideway(sc) for _ in range(2)]
     models[1].compiled_remap = True
@@ -357,11 +389,11 @@ def test_compiled_remap_is_the_numpy_remap_bit_for_bit(V, A):
         gw.start(s, v)
     for _ in range(400):
         s, v = s + v * dt, v + A * dt
-        F_before = models[0]._F
+        F_before = models[0].kinematics.F
         for gw, st in zip(models, states):
             gw.set_motion(s, v, A)
             gw.remap_state(*st)
-        crossings += models[0]._F != F_before
+        crossings += models[0].kinematics.F != F_before
         for a, b in zip(*states):
             np.testing.assert_array_equal(a, b)
     assert crossings > 50  # the joints crossed nodes (a remap with enrichment terms)
@@ -370,9 +402,13 @@ def test_compiled_remap_is_the_numpy_remap_bit_for_bit(V, A):
 
 @pytest.mark.parametrize('V, A', [(83.3, 0.0), (120.0, -9.0)])
 def test_compiled_momentum_remap_is_the_numpy_remap_bit_for_bit(V, A):
-    """The momentum scheme's remap (coordinates and rate exact, momentum, its rate and the
+    """
+    The compiled momentum remap gives the NumPy remap's states bit for bit.
+
+    The momentum scheme's remap (coordinates and rate exact, momentum, its rate and the
     force covariant) by the compiled helper and by NumPy: identical states; and the
-    covectors keep their pairing with the coordinates, ``p.q`` and ``f.q`` unchanged."""
+    covectors keep their pairing with the coordinates, ``p.q`` and ``f.q`` unchanged.
+    """
     sc = BASE.with_values(**{'simulation.speed': abs(V)})
     models = [make_guideway(sc) for _ in range(2)]
     models[1].compiled_remap = True
@@ -383,17 +419,17 @@ def test_compiled_momentum_remap_is_the_numpy_remap_bit_for_bit(V, A):
     for gw in models:
         gw.start(s, v)
     for _ in range(300):
-        F_before = models[0]._F
-        jmin_before = models[0]._jmin
+        F_before = models[0].kinematics.F
+        jmin_before = models[0].kinematics.j_min
         pairing = [states[0][2] @ states[0][0], states[0][4] @ states[0][0]]
         for gw, st in zip(models, states):
             gw.set_motion(s + 0.5 * v * dt, v, A)
             gw.remap_momentum_state(*st, s, v)
         s, v = s + v * dt, v + A * dt
-        crossings += models[0]._F != F_before
+        crossings += models[0].kinematics.F != F_before
         for a, b in zip(*states):
             np.testing.assert_array_equal(a, b)
-        if models[0]._jmin == jmin_before:  # (a joint entering or leaving changes them)
+        if models[0].kinematics.j_min == jmin_before:  # (a joint entering or leaving changes them)
             np.testing.assert_allclose([states[0][2] @ states[0][0],
                                         states[0][4] @ states[0][0]], pairing, rtol=1e-12)
     assert crossings > 50

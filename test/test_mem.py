@@ -27,7 +27,7 @@ def test_matrices_structure(k_c):
     g.set_motion(37.3, 0.0)
     M = band_to_dense(g.banded_matrices()[0], g.kl, g.ku)
     Ks = band_to_dense(g.static_banded_stiffness(), g.kl, g.ku)
-    G = band_to_dense(g._gyro_band(), g.kl, g.ku)
+    G = band_to_dense(g.gyro_matrix_exact(), g.kl, g.ku)
     assert np.allclose(M, M.T, rtol=0, atol=1e-9 * np.abs(M).max())
     assert np.linalg.eigvalsh(M).min() > 0
     assert np.allclose(Ks, Ks.T, rtol=0, atol=1e-9 * np.abs(Ks).max())

@@ -10,6 +10,7 @@ import math
 
 from maglev_sim_ros.core.fem import LandFixedGuideway
 from maglev_sim_ros.core.mem import MovingFrameGuideway, patch_integrals
+from maglev_sim_ros.core.mem_patch import PATCH_KEYS, patch_vector
 from maglev_sim_ros.core.moving_force import run_moving_forces
 from maglev_sim_ros.core.params import GuidewayParams
 from maglev_sim_ros.core.studies import free_vibration_energy
@@ -146,14 +147,14 @@ def test_remap_keeps_field_and_material_velocity(k_c):
     s_c = -g.x0 - 0.5 * g.h + 3 * g.L + 7 * g.h          # joints half-way between nodes
     eps = 1e-7
     g.set_motion(s_c - eps, 150.0, 0.0)
-    F_before = g._F
+    F_before = g.kinematics.F
     rng = np.random.default_rng(0)
     u, v, a = rng.standard_normal((3, g.n_dof)) * 1e-3
     x = np.linspace(g.x0 + 1, g.xN - 1, 5001)
     w0 = g.deflection_at_x(u, x)
     uT0 = g.material_velocity_at_x(u, v, x)
     g.set_motion(s_c + eps, 150.0, 0.0)
-    assert g._F != F_before
+    assert g.kinematics.F != F_before
     g.remap_state(u, v, a)
     w1 = g.deflection_at_x(u, x)
     uT1 = g.material_velocity_at_x(u, v, x)
@@ -235,9 +236,9 @@ def test_patch_table_reproduces_quadrature(element_length):
     """The per-step polynomial tables equal the Gauss quadrature of the patch to round-off."""
     g = MovingFrameGuideway(GuidewayParams(k_c=0.0, element_length=element_length))
     for xi in np.linspace(-0.5, 0.4999, 23):
-        raw = g._patch_raw(xi)
+        raw = patch_vector(xi, g.h, g.rho_A, g.EI)
         I, phi, b = g.patch_data(xi)
-        tab = np.concatenate([I[k].ravel() for k in g._KEYS] + [phi, b])
+        tab = np.concatenate([I[k].ravel() for k in PATCH_KEYS] + [phi, b])
         for i in range(7):
             blk = slice(49 * i, 49 * (i + 1))
             assert np.abs(raw[blk] - tab[blk]).max() < 1e-12 * np.abs(raw[blk]).max()
@@ -289,7 +290,7 @@ def test_rows_at_another_position_are_the_remapped_field(shift):
     s_a = -g.x0 - 0.5 * g.h + 3 * g.L + 7 * g.h + 0.45 * g.h * np.sign(shift)
     g.start(s_a, V)
     s_b = s_a - shift * g.h * 2.0                   # joints move by -2 shift h (x_j = jL - s)
-    assert abs(g._xi_at(s_b)) > 1.0 or abs(shift) < 0.5
+    assert abs(g.joint_xi_at(s_b)) > 1.0 or abs(shift) < 0.5
     rng = np.random.default_rng(1)
     q, qd = rng.standard_normal((2, g.n_dof)) * 1e-3
     x = np.linspace(g.x0 + 1, g.xN - 1, 4001)

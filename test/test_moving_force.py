@@ -51,15 +51,15 @@ def test_stable_mode_formula_equals_textbook_and_is_continuous_at_resonance():
     t = np.linspace(0.0, 3.0, 301)
     omega = 7.0
     for Omega in (0.5, 3.0, 6.9, 7.2, 20.0):
-        q, qd = cf._forced_mode(omega, Omega, t)
+        q, qd = cf.forced_mode_response(omega, Omega, t)
         np.testing.assert_allclose(q, _naive_mode(omega, Omega, t), rtol=1e-9, atol=1e-13)
         qd_ref = Omega * (np.cos(Omega * t) - np.cos(omega * t)) / (omega**2 - Omega**2)
         np.testing.assert_allclose(qd, qd_ref, rtol=1e-9, atol=1e-13)
-    q0, _ = cf._forced_mode(omega, omega, t)
+    q0, _ = cf.forced_mode_response(omega, omega, t)
     limit = (np.sin(omega * t) / omega - t * np.cos(omega * t)) / (2 * omega)
     np.testing.assert_allclose(q0, limit, rtol=1e-13, atol=1e-15)
     for eps in (1e-4, 1e-7, 1e-10):
-        qe, _ = cf._forced_mode(omega, omega * (1 + eps), t)
+        qe, _ = cf.forced_mode_response(omega, omega * (1 + eps), t)
         assert np.abs(qe - q0).max() < 20 * eps * np.abs(q0).max()
     # resonance of mode 1 (alpha = 1) and mode 3 (alpha = 3) in the DAF
     for a in (1.0, 3.0):

@@ -341,9 +341,9 @@ def test_linear_system_falls_back_to_lu_for_nonsymmetric_matrices():
     C = C.copy()
     C[0, 1] += 300.0                          # gyroscopic-like asymmetric term
     sys = NewmarkLinearSystem(M, C, K, 1e-3, u0=[1e-3, 0, 0])
-    assert sys._lu is not None and sys._cho is None
+    assert sys.factorization == 'lu'
     sym = NewmarkLinearSystem(*_three_dof(), 1e-3)
-    assert sym._cho is not None
+    assert sym.factorization == 'cholesky'
     # one step satisfies the Newmark equations: M a1 + C v1 + K u1 = f1
     f = np.array([1.0, 2.0, 3.0])
     sys.step(f)

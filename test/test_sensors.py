@@ -124,4 +124,4 @@ def test_measure_allocates_only_views():
     model = SensorModel(SensorParams(gap_noise_std=1e-4, latency=2 * DT), DT)
     model.reset(_ramp(0))
     out = model.measure(_ramp(1))
-    assert out.base is model._line  # a view into the delay line, no new array
+    assert out.base is model.delay_line  # a view into the delay line, no new array

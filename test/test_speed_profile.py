@@ -125,7 +125,7 @@ def test_the_coupled_model_stands_still_at_zero_speed():
     for _ in range(300):
         out = st.step()
     np.testing.assert_allclose(out.gap, g0, rtol=0, atol=1e-12)
-    assert abs(out.car_body_acceleration) < 1e-9 and st.s == st._s_init
+    assert abs(out.car_body_acceleration) < 1e-9 and st.s == st.s_start
     assert st.n_operator_reuses == 299
 
 
@@ -143,7 +143,7 @@ def test_a_departure_from_standstill_matches_the_lapack_path():
         V = 0.002 * (k + 1)
         x, y = a.step(speed=V).gap.copy(), b.step(speed=V).gap
         assert np.abs(x - y).max() < 1e-11, k  # m, of gaps of 10 mm
-    assert a.affine.n_built == 500 and a.s - a._s_init == pytest.approx(0.25, rel=1e-9)
+    assert a.affine.n_built == 500 and a.s - a.s_start == pytest.approx(0.25, rel=1e-9)
 
 
 def test_a_short_trip_stops_where_its_profile_ends():

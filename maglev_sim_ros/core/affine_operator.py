@@ -476,6 +476,10 @@ class AffineOperator:
                          k * k * v[0] + k * v[1] + v[2]], order='C')
         return (j + r - self.ku).astype(np.int64), j.astype(np.int64), vals
 
+    def bearings_outside_patches(self) -> bool:
+        """Tell whether a bearing lies outside every joint patch at the motion now."""
+        return self._bearings(self.gw.layout, self.gw.kinematics) is not None
+
     def _buffers(self, V, n_corrections, kept):
         """
         ``((buffers, as a plain tuple), do_kernel)``.

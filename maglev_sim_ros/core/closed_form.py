@@ -27,9 +27,9 @@ Moving constant force on a simply supported beam (undamped)
 
     and after it free vibration from the state at ``t = L / V``. The resonance limit
     ``Omega_n -> omega_n`` (``alpha = n``) is handled by an algebraically identical form
-    without cancellation (:func:`_forced_mode`), continuous through it. The series converges
-    like ``n^-4``; ``N_MODES = 50`` modes give a mid-span truncation error below 3e-6 of the
-    static deflection (tested against 400 modes).
+    without cancellation (:func:`forced_mode_response`), continuous through it. The series
+    converges like ``n^-4``; ``N_MODES = 50`` modes give a mid-span truncation error below
+    3e-6 of the static deflection (tested against 400 modes).
     Speed parameter ``alpha = V / (2 f_1 L) = Omega_1 / omega_1`` (``alpha = 1``: first
     critical speed). :func:`moving_force_daf`: the DYNAMIC AMPLIFICATION FACTOR is the
     maximum mid-span deflection while the force is on the span (``0 <= t <= L / V``), divided
@@ -143,9 +143,13 @@ def speed_parameter(V, EI, rho_A, L):
 
 
 # ---------------------------------------------------------------------------- moving force
-def _forced_mode(omega, Omega, t):
+def forced_mode_response(omega, Omega, t):
     """
-    ``(q, q_dot)`` of ``q'' + omega^2 q = sin(Omega t)``, ``q(0) = q'(0) = 0``.
+    Return ``(q, q_dot)`` of ``q'' + omega^2 q = sin(Omega t)``, ``q(0) = q'(0) = 0``.
+
+    One undamped mode (``omega``, rad/s) forced at ``Omega`` (rad/s) from rest, at the
+    times ``t`` (s, array); the forcing has unit amplitude, so ``q`` is in s^2, ``q_dot``
+    in s.
 
     ``q = [sin(Omega t) - (Omega/omega) sin(omega t)] / (omega^2 - Omega^2)`` written, with
     ``sigma = Omega + omega`` and ``delta = Omega - omega``, as
@@ -179,7 +183,7 @@ def moving_force_deflection(x, t, P, V, EI, rho_A, L, n_modes=N_MODES):
     for n in range(1, n_modes + 1):
         w_n = (n * math.pi / L) ** 2 * math.sqrt(EI / rho_A)
         O_n = n * math.pi * V / L
-        q, qd = _forced_mode(w_n, O_n, tc)
+        q, qd = forced_mode_response(w_n, O_n, tc)
         if np.any(after):
             tf = np.where(after, t - T, 0.0)
             q = np.where(after, q * np.cos(w_n * tf) + qd / w_n * np.sin(w_n * tf), q)
@@ -204,7 +208,7 @@ def moving_force_midspan_ratio(alpha, tau, n_modes=N_MODES):
     out = np.zeros(tau.shape)
     for n in range(1, n_modes + 1, 2):               # even modes vanish at mid-span
         w_n = float(n * n)
-        q, qd = _forced_mode(w_n, n * alpha, tc)
+        q, qd = forced_mode_response(w_n, n * alpha, tc)
         if np.any(after):
             tf = np.where(after, t - T, 0.0)
             q = np.where(after, q * np.cos(w_n * tf) + qd / w_n * np.sin(w_n * tf), q)

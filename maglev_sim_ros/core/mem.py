@@ -158,7 +158,6 @@ class MovingFrameGuideway(PointEvaluation, GuidewayModel):
     #: the matrices of the momentum-form scheme (:meth:`use_momentum_form`)
     momentum_form = False
     _momentum_af = 0.5
-    _KEYS = PATCH_KEYS
 
     def __init__(self, params, vehicle=None, magnet_offsets=None, element_length=None,
                  domain_behind=None, domain_ahead=None, rayleigh=None):
@@ -247,9 +246,6 @@ class MovingFrameGuideway(PointEvaluation, GuidewayModel):
     w_idx = property(lambda self: self._layout.w_idx)
     th_idx = property(lambda self: self._layout.th_idx)
     elem_dofs = property(lambda self: self._layout.elem_dofs)
-    _F = property(lambda self: self._kin.F)
-    _xi = property(lambda self: self._kin.xi)
-    _jmin = property(lambda self: self._kin.j_min)
 
     def configuration_key(self):
         """
@@ -324,23 +320,21 @@ class MovingFrameGuideway(PointEvaluation, GuidewayModel):
         """Patch integrals (dict of 7x7) and bearing rows ``(phi, b)`` at ``xi`` from the table."""
         return self._table(xi)
 
-    def _patch_raw(self, xi):
+    def gyro_matrix_exact(self):
         """
-        Return the quadrature at ``xi``.
+        Return ``G = int rho_A Phi^T B`` (kg/m) in band storage by quadrature.
 
-        What :class:`~maglev_sim_ros.core.mem_patch.PatchTable` fits.
+        At the current position, the joints' patches integrated by Gauss quadrature
+        (:func:`~maglev_sim_ros.core.mem_patch.patch_integrals`) rather than read from
+        their table as :meth:`gyro_matrix` does; for the energy and rest rates.
         """
-        return patch_vector(xi, self.h, self.rho_A, self.EI)
-
-    def _gyro_band(self):
-        """``G = int rho_A Phi^T B`` in band storage at the current position (quadrature)."""
         return self._mats.exact_band('G', self._layout, self._kin.xi)
 
     # ------------------------------------------------------------------ state
     def rest_rates(self, u):
         """``u'`` of a shape at rest in the material: ``M u' = V G u`` (L2 projection)."""
         M = self._bands()[0]
-        G = self._gyro_band()
+        G = self.gyro_matrix_exact()
         rhs = self.V * banded_matvec(G, self.kl, self.ku, np.asarray(u, dtype=float))
         return scipy.linalg.solve_banded((self.kl, self.ku), M, rhs)
 
@@ -354,7 +348,7 @@ class MovingFrameGuideway(PointEvaluation, GuidewayModel):
         M, _, _, Ks, _ = self._bands()
         u = np.asarray(u, dtype=float)
         v = np.asarray(v, dtype=float)
-        G = self._gyro_band()
+        G = self.gyro_matrix_exact()
         H = self._mats.exact_band('H', self._layout, self._kin.xi)
         kl, ku, V = self.kl, self.ku, self.V
         T = 0.5 * v @ banded_matvec(M, kl, ku, v) - V * v @ banded_matvec(G, kl, ku, u) \

@@ -73,8 +73,15 @@ class PointEvaluation:
         """Rows at the points ``x = offsets`` (m) of the moving frame (fixed in the mesh)."""
         return self.rows_at_x(offsets)
 
-    def _xi_at(self, s):
-        """Place of the joints in their current patches when the car body is at ``s`` (m)."""
+    def joint_xi_at(self, s):
+        """
+        Return where the joints are in their current patches with the car body at ``s`` (m).
+
+        In elements from each joint's patch centre node: the current layout's ``xi`` moved
+        by the car body's travel from :attr:`s`. Values outside ``[-1/2, 1/2)`` come from
+        positions other than the layout's (the momentum scheme's end-of-step state); beyond
+        ``|xi| = 1`` the joint is outside its patch (:meth:`rows_at_position`).
+        """
         return self.kinematics.xi - (float(s) - self.s) / self.h
 
     def rows_at_position(self, offsets, s):
@@ -88,7 +95,7 @@ class PointEvaluation:
         """
         x = np.atleast_1d(np.asarray(offsets, dtype=float))
         self.rows_at_x(x)  # the range check
-        return self._rows_of(x, beam.hermite_shape, 'psi', self._xi_at(s))
+        return self._rows_of(x, beam.hermite_shape, 'psi', self.joint_xi_at(s))
 
     def rate_rows_at_position(self, offsets, s, V):
         """
@@ -100,7 +107,7 @@ class PointEvaluation:
         if not self.has_joints:
             return idx, vals, idx[:, :0], vals[:, :0]
         x = np.atleast_1d(np.asarray(offsets, dtype=float))
-        ridx, psi_j = self._rows_of(x, _zero_rows, 'psi_j', self._xi_at(s))
+        ridx, psi_j = self._rows_of(x, _zero_rows, 'psi_j', self.joint_xi_at(s))
         return idx, vals, ridx[:, -1:], -float(V) * psi_j[:, -1:]
 
     def midspan_rows_at_position(self, s):
@@ -112,7 +119,7 @@ class PointEvaluation:
         """
         j = math.floor(s / self.L)
         idx, vals = self._rows_of(np.array([(j + 0.5) * self.L - s]), beam.hermite_shape,
-                                  'psi', self._xi_at(s))
+                                  'psi', self.joint_xi_at(s))
         return idx[0], vals[0]
 
     def deflection_at_x(self, u, x):

@@ -415,8 +415,7 @@ class NewmarkLinearSystem:
         f0 = np.zeros(n) if f0 is None else np.asarray(f0, dtype=float).reshape(n)
         self.a = sla.solve(self.M, f0 - self.C @ self.v - self.K @ self.u)
         K_eff = self.coef.effective_stiffness(self.M, self.C, self.K)
-        self._cho = None
-        self._lu = None
+        self._cho = self._lu = None
         if np.allclose(K_eff, K_eff.T, rtol=1e-13, atol=0.0):
             try:
                 self._cho = sla.cho_factor(K_eff)
@@ -424,6 +423,8 @@ class NewmarkLinearSystem:
                 self._cho = None
         if self._cho is None:
             self._lu = sla.lu_factor(K_eff)
+        #: how ``K_eff`` was factorised: 'cholesky' (symmetric positive definite) or 'lu'
+        self.factorization = 'lu' if self._cho is None else 'cholesky'
         self._u_new = np.empty(n)
 
     @property

@@ -1,4 +1,5 @@
-"""The guideway's part of a coupled step, and the cache that keeps it per configuration.
+"""
+The guideway's part of a coupled step, and the cache that keeps it per configuration.
 
 :class:`OperatorBuilder` computes a :class:`GuidewayOperator` at the guideway's current
 configuration: its band matrices, the rows under the magnets, the LU factors of the
@@ -39,7 +40,8 @@ from .step_io import N_MAGNETS, NonFiniteStateError
 
 
 class GuidewayOperator(NamedTuple):
-    """What one step needs of the guideway at one configuration (band storage, SI).
+    """
+    What one step needs of the guideway at one configuration (band storage, SI).
 
     ``M, C, K, G``: mass, damping, stiffness and (momentum scheme only, else a ``(0, n)``
     array) gyroscopic bands; ``lu, piv``: LAPACK's LU of the effective matrix ``S``;
@@ -65,7 +67,7 @@ class GuidewayOperator(NamedTuple):
 
 
 def _arrays(obj):
-    """The NumPy arrays held by a (nested) tuple of an entry."""
+    """Yield the NumPy arrays held by a (nested) tuple of an entry."""
     if isinstance(obj, np.ndarray):
         yield obj
     elif isinstance(obj, tuple):
@@ -73,13 +75,22 @@ def _arrays(obj):
             yield from _arrays(x)
 
 
-class OperatorCache:
-    """Back-end entries by configuration key, oldest first, at most ``max_entries`` and at
-    most ``max_bytes`` (B) of arrays of their own.
+class CacheInfo(NamedTuple):
+    """How full an :class:`OperatorCache` is (as :func:`functools.lru_cache` reports it)."""
 
-    The size of an entry is measured when the second one is kept: the bytes of its arrays
-    that are not shared with the first (the templates of one speed and the layouts are
-    shared by every entry). Then the cache holds at most ``max_bytes`` over that many
+    size: int  #: entries kept now
+    limit: int  #: the most entries kept (:attr:`OperatorCache.limit`)
+    entry_bytes: int | None  #: bytes of one entry's own arrays (B; None until two kept)
+
+
+class OperatorCache:
+    """
+    Back-end entries by configuration key, oldest first.
+
+    At most ``max_entries`` and at most ``max_bytes`` (B) of arrays of their own. The
+    size of an entry is measured when the second one is kept: the bytes of its arrays that
+    are not shared with the first (the templates of one speed and the layouts are shared
+    by every entry). Then the cache holds at most ``max_bytes`` over that many
     entries (at least one), the oldest dropped first: about 450 entries of the compiled
     back-end (110 kB each for the Shanghai moving frame: a span at 300 km/h is 300)
     within the default 50 MB (the NumPy path's back-end sets 300 MB for its 0.46 MB ones).
@@ -99,11 +110,11 @@ class OperatorCache:
 
     @property
     def entries(self):
-        """A read-only view of the kept entries by key."""
+        """Return a read-only view of the kept entries by key."""
         return types.MappingProxyType(self._entries)
 
     def get(self, key):
-        """The entry kept for ``key``, or None (also for ``key`` None)."""
+        """Return the entry kept for ``key``, or None (also for ``key`` None)."""
         return None if key is None else self._entries.get(key)
 
     def keep(self, key, entry) -> None:
@@ -122,24 +133,36 @@ class OperatorCache:
 
     @property
     def limit(self) -> int:
-        """The most entries kept (``max_entries``, or fewer for ``max_bytes``)."""
+        """Return the most entries kept (``max_entries``, or fewer for ``max_bytes``)."""
         return self._limit
 
+    def info(self) -> CacheInfo:
+        """Return how full the cache is: entries kept, their limit and one's size (B)."""
+        return CacheInfo(len(self._entries), self._limit, self.entry_bytes)
+
     def repeats(self, period_m: float, V: float, dt: float) -> bool:
-        """Whether phases that repeat every ``period_m`` (m, a span) at ``V`` (m/s) and
-        steps of ``dt`` (s) come back within :attr:`max_entries` entries: at a standstill
-        (one phase), or when a period is a whole number of steps (to 1e-6 of a step) and
-        at most that many (at 1 ms and 600 entries, from 150 km/h on for 25 m spans).
-        Otherwise no phase comes back (431 km/h: 208.8 steps a span) or not before it is
-        pushed out, and keeping them would only push out what is there."""
+        """
+        Tell whether phases that repeat come back within :attr:`max_entries` entries.
+
+        Phases repeat every ``period_m`` (m, a span) at ``V`` (m/s) and steps of ``dt``
+        (s). They come back at a standstill (one phase), or when a period is a whole
+        number of steps (to 1e-6 of a step) and at most that many (at 1 ms and 600
+        entries, from 150 km/h on for 25 m spans). Otherwise no phase comes back (431 km/h:
+        208.8 steps a span) or not before it is pushed out, and keeping them would only
+        push out what is there.
+        """
         if V == 0.0:
             return True
         steps = period_m / (V * dt)
         return steps <= self.max_entries and abs(steps - round(steps)) < 1e-6
 
     def key_of(self, guideway, dt: float):
-        """``guideway``'s configuration key where its phases come back (:meth:`repeats`,
-        a span ``guideway.L`` at ``guideway.V``, steps of ``dt``), else None."""
+        """
+        Return ``guideway``'s configuration key where its phases come back, else None.
+
+        They come back as :meth:`repeats` says for a span ``guideway.L`` (m) at
+        ``guideway.V`` (m/s) and steps of ``dt`` (s).
+        """
         return guideway.configuration_key() if self.repeats(guideway.L, guideway.V,
                                                             dt) else None
 
@@ -153,7 +176,8 @@ class OperatorCache:
 
 
 class OperatorBuilder:
-    """Computes :class:`GuidewayOperator` s of one guideway for one step rule.
+    """
+    Computes :class:`GuidewayOperator` s of one guideway for one step rule.
 
     ``effective(M, C, K)`` gives the effective matrix (band storage); ``offsets`` (m) the
     magnets' positions from the car-body centre; ``momentum``: the moving frame's momentum
@@ -174,8 +198,12 @@ class OperatorBuilder:
         self.constant_lu = None
 
     def build(self, end, t_fail: float) -> GuidewayOperator:
-        """The operator now; ``end`` = ``(s1, V1)`` (m, m/s) at the step's end (momentum
-        scheme); a singular ``S`` raises :class:`NonFiniteStateError` at ``t_fail`` (s)."""
+        """
+        Return the guideway's operator at its configuration now.
+
+        ``end`` = ``(s1, V1)`` (m, m/s) at the step's end (momentum scheme); a singular
+        ``S`` raises :class:`NonFiniteStateError` at ``t_fail`` (s).
+        """
         gw = self.guideway
         M, C, K = gw.banded_matrices()
         if self.momentum:
@@ -207,7 +235,7 @@ class OperatorBuilder:
 
 
 def kept_rows(op: GuidewayOperator) -> GuidewayOperator:
-    """``op`` with its rows copied (the guideway reuses its row buffers step by step)."""
+    """Return ``op`` with its rows copied (the guideway reuses its row buffers each step)."""
     mid = op.mid_rows
     return op._replace(idx=op.idx.copy(), vals=op.vals.copy(),
                        rate_rows=tuple(a.copy() for a in op.rate_rows),

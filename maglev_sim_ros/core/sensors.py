@@ -123,6 +123,16 @@ class SensorModel:
         self._n = 0
         self._w = 0
 
+    @property
+    def delay_line(self) -> np.ndarray:
+        """
+        Return the delay line: the samples in flight, ``(latency_steps + 1, 4, 8)`` (SI).
+
+        A ring buffer (its order depends on the step); :meth:`measure` and
+        :meth:`reading_ahead` return views of one of its rows. Read only.
+        """
+        return self._line
+
     def reset(self, true) -> np.ndarray:
         """
         Restart at the start state ``true`` ((4, 8), SI).

@@ -1,4 +1,5 @@
-"""The coupled vehicle-guideway stepper: one ``step(inputs) -> outputs`` for every solver.
+"""
+The coupled vehicle-guideway stepper: one ``step(inputs) -> outputs`` for every solver.
 
 State and equations
     Vehicle (Eq. 1): ``M_v q'' + C_v q' + K_v q = g_v - B F``; guideway (Eq. 2 discretised by a
@@ -68,8 +69,8 @@ Failure
 from __future__ import annotations
 
 import math
-import warnings
 from typing import NamedTuple
+import warnings
 
 import numpy as np
 
@@ -83,11 +84,11 @@ from .irregularity import make_irregularity
 from .magnet import MagnetModel
 from .newmark import (GeneralizedAlphaCoefficients, MomentumAlphaCoefficients,
                       NewmarkCoefficients)
-from .operators import GuidewayOperator, OperatorBuilder, OperatorCache
+from .operators import CacheInfo, GuidewayOperator, OperatorBuilder, OperatorCache
 from .params import Scenario
 from .start_state import momentum_start, start_state
-from .step_io import (N_MAGNETS, GapClosedError, NonFiniteStateError,  # noqa: F401
-                      SimulationError, StepInputError, StepOutputs, fill_outputs)
+from .step_io import (fill_outputs, GapClosedError, N_MAGNETS, NonFiniteStateError,
+                      SimulationError, StepInputError, StepOutputs)
 from .vehicle import VehicleModel
 
 __all__ = ['CoupledStepper', 'GapClosedError', 'GuidewayOperator', 'KERNELS',
@@ -99,9 +100,13 @@ KERNELS = ('auto', 'numba', 'numpy')
 
 
 class StepMotion(NamedTuple):
-    """Where a step ends: time ``t1`` (s), position ``s1`` (m), speed ``V1`` (m/s),
-    longitudinal acceleration ``A`` (m/s^2), the position's compensation term ``s_comp``
-    (m), and ``n_given``: given currents clipped by the input check."""
+    """
+    Where a step ends, and the given currents clipped on the way.
+
+    Time ``t1`` (s), position ``s1`` (m), speed ``V1`` (m/s), longitudinal acceleration
+    ``A`` (m/s^2), the position's compensation term ``s_comp`` (m), and ``n_given``: given
+    currents clipped by the input check.
+    """
 
     t1: float
     s1: float
@@ -112,39 +117,64 @@ class StepMotion(NamedTuple):
 
 
 def choose_kernel(kernel: str) -> str:
-    """The back-end for ``kernel`` (one of :data:`KERNELS`): 'auto' is 'numba' where Numba
-    is installed, else 'numpy'; ValueError for an unknown name or a missing Numba."""
+    """
+    Return the back-end for ``kernel`` (one of :data:`KERNELS`).
+
+    'auto' is 'numba' where Numba is installed, else 'numpy'; ValueError for an unknown
+    name or a missing Numba.
+    """
     if kernel not in KERNELS:
-        raise ValueError(f"kernel: must be one of {', '.join(KERNELS)}, got {kernel!r}")
+        choices = ', '.join(KERNELS)
+        raise ValueError(f'kernel: must be one of {choices}, got {kernel!r}')
     if kernel == 'numba' and not compiled.AVAILABLE:
         raise ValueError("kernel: 'numba' needs the numba package (pip install numba, "
-                         "or apt install python3-numba)")
+                         'or apt install python3-numba)')
     if kernel == 'auto':
         return 'numba' if compiled.AVAILABLE else 'numpy'
     return kernel
 
 
 def step_weights(sim) -> laws.StepWeights:
-    """The Newmark (``beta``, ``gamma``) or, with ``rho_inf`` set, generalised-alpha
-    weights of the step of size ``dt`` of the simulation settings ``sim``."""
+    """
+    Return the step's weights for the simulation settings ``sim``.
+
+    Newmark's (``beta``, ``gamma``) or, with ``rho_inf`` set, the generalised-alpha
+    weights, for steps of ``sim.dt`` (s).
+    """
     if sim.rho_inf is None:
         return NewmarkCoefficients(sim.dt, sim.beta, sim.gamma).step_weights()
     ga = GeneralizedAlphaCoefficients(sim.dt, sim.rho_inf)
     return ga.newmark.step_weights(ga.alpha_m, ga.alpha_f)
 
 
-class CoupledStepper:
-    """Steps the coupled vehicle-guideway system with Newmark's rule (module docstring).
+def checked_speed(speed, guideway: GuidewayModel, dt: float) -> float:
+    """
+    Return ``speed`` (m/s) as a float, or raise :class:`StepInputError`.
 
-    Parameters
-    ----------
-    scenario:
-        The configuration; ``scenario.simulation`` gives ``dt`` (s), ``speed`` (m/s), Newmark
-        ``beta``/``gamma``.
-    guideway:
-        A :class:`GuidewayModel` (land-fixed or moving-frame).
-    s0:
-        Initial position of the car-body centre along the line, m.
+    It must be a finite number >= 0 and at most what ``guideway`` steps reliably at steps
+    of ``dt`` (s).
+    """
+    try:
+        v = float(speed)
+    except (TypeError, ValueError):
+        raise StepInputError(f'speed must be a number in m/s, got {speed!r}') from None
+    if not math.isfinite(v) or v < 0.0:
+        raise StepInputError(f'speed must be finite and >= 0 m/s, got {speed!r}')
+    limit = guideway.max_speed(dt)
+    if v > limit:
+        raise StepInputError(f'speed {v:g} m/s exceeds what this guideway model steps '
+                             f'reliably at dt = {dt:g} s: {limit:g} m/s')
+    return v
+
+
+class CoupledStepper:
+    """
+    Steps the coupled vehicle-guideway system with Newmark's rule (module docstring).
+
+    ``scenario``: the configuration (``scenario.simulation`` gives ``dt`` (s), ``speed``
+    (m/s), Newmark ``beta``/``gamma``); ``guideway``: a :class:`GuidewayModel` (land-fixed
+    or moving-frame); ``s0``: initial position of the car-body centre along the line, m;
+    ``kernel``: one of :data:`KERNELS`, the back-end of the step's algebra.
 
     Counters: ``n_steps``, ``n_currents_clipped``, ``n_newton_iterations``,
     ``n_newton_unconverged`` (steps that ended Newton at the iteration limit),
@@ -192,7 +222,8 @@ class CoupledStepper:
         self.offsets = np.asarray(self.vehicle.magnet_offsets, dtype=float)
         self.mdofs = np.asarray(self.vehicle.magnet_dofs)
         self.h0, self.h_contact = scenario.magnet.h0, scenario.magnet.h_contact
-        self._s_init = float(s0)
+        #: the car-body position (m) :meth:`reset` returns to by default
+        self.s_start = float(s0)
         self._v_init = float(sim.speed)
         self.guideway_speed_limit = guideway.max_speed(sim.dt)
         if self._v_init > self.guideway_speed_limit:
@@ -207,9 +238,16 @@ class CoupledStepper:
         self._affine_force = scenario.magnet.force_law == 'linear'
         self._newton_abs_tol = self.newton_tol * self.magnets.F_e0
         #: computes the guideway operator of each step (:mod:`.operators`)
-        self.builder = OperatorBuilder(guideway, self.offsets, self._effective_guideway,
-                                       self.momentum)
+        # the effective matrix: the laws' (StepWeights.effective), or the momentum scheme's
+        # k^2 M + k C + K
+        self.builder = OperatorBuilder(
+            guideway, self.offsets,
+            self.ma.effective_stiffness if self.momentum else self.weights.effective,
+            self.momentum)
         self._cache = OperatorCache(self.operator_cache_size, self.operator_cache_bytes)
+        #: ``(s1, V1)`` (m, m/s) at the end of the step being (or last) taken by the momentum
+        #: scheme, where its operator takes the magnets' rows; None for the other schemes
+        self.step_end = None
         self.n_operator_reuses = 0
         self.out = StepOutputs()
         #: the kernel back-end: :class:`.backend_numba.CompiledBackend` or
@@ -221,23 +259,30 @@ class CoupledStepper:
     # ------------------------------------------------------------------ state
     @property
     def operator_cache(self):
-        """The kept guideway operators by configuration key, oldest first (a read-only
-        view; at most :attr:`operator_cache_size` entries)."""
+        """
+        Return the kept guideway operators by configuration key, oldest first.
+
+        A read-only view; at most :attr:`operator_cache_size` entries.
+        """
         return self._cache.entries
+
+    def operator_cache_info(self) -> CacheInfo:
+        """Return how full the operator cache is (:meth:`.operators.OperatorCache.info`)."""
+        return self._cache.info()
 
     @property
     def forces(self) -> np.ndarray:
-        """The magnet forces of the last committed step (N, attracting +; a copy)."""
+        """Return the magnet forces of the last committed step (N, attracting +; a copy)."""
         return self._F.copy()
 
     def reset(self, s0: float | None = None, speed: float | None = None) -> StepOutputs:
         """Return to the static equilibrium at position ``s0`` (m) and ``speed`` (m/s)."""
         if s0 is not None:
-            self._s_init = float(s0)
+            self.s_start = float(s0)
         if speed is not None:
-            self._v_init = self._check_speed(speed)
+            self._v_init = checked_speed(speed, self.guideway, self.dt)
         self.t = 0.0
-        self.s = self._s_init
+        self.s = self.s_start
         self._s_comp = 0.0
         self.V = self._v_init
         self.A = 0.0
@@ -256,7 +301,8 @@ class CoupledStepper:
         return self.out
 
     def warm_up(self, max_wall_s: float = 3.0) -> int:
-        """Fill the per-span operator cache before a run; returns the steps it took.
+        """
+        Fill the per-span operator cache before a run; returns the steps it took.
 
         Steps from the start until the first cached operator is reused (one span at
         constant speed) or ``max_wall_s`` (s) of wall time, then :meth:`reset` s back to the
@@ -291,8 +337,7 @@ class CoupledStepper:
         self._current = st.current
 
     def _momentum_start(self) -> None:
-        """The momentum scheme's state at the start (:func:`.momentum_start`): rows p, p',
-        f of one array (one argument of the compiled step), and a spare."""
+        """Set the momentum scheme's start state: rows p, p', f of one array, and a spare."""
         self._m = momentum_start(self.guideway, self.offsets, self._F, self.u, self.ud,
                                  self.V)
         self._m1 = np.zeros_like(self._m)
@@ -300,23 +345,10 @@ class CoupledStepper:
         self._tf = self.ma.alpha_f * self.dt  # t_{n+af} - t_n, s
         self.udd = np.zeros(self.guideway.n_dof)  # not part of the momentum scheme's state
 
-    # ------------------------------------------------------------------ inputs
-    def _check_speed(self, speed) -> float:
-        try:
-            v = float(speed)
-        except (TypeError, ValueError):
-            raise StepInputError(f'speed must be a number in m/s, got {speed!r}') from None
-        if not math.isfinite(v) or v < 0.0:
-            raise StepInputError(f'speed must be finite and >= 0 m/s, got {speed!r}')
-        limit = self.guideway.max_speed(self.dt)
-        if v > limit:
-            raise StepInputError(f'speed {v:g} m/s exceeds what this guideway model steps '
-                                 f'reliably at dt = {self.dt:g} s: {limit:g} m/s')
-        return v
-
     # ------------------------------------------------------------------ step
     def step(self, currents=None, speed: float | None = None) -> StepOutputs:
-        """Advance one time step ``dt``.
+        """
+        Advance one time step ``dt``.
 
         ``currents``: ``None`` for the built-in control law, else eight coil currents (A).
         ``speed``: speed at the end of the step (m/s), ``None`` to keep the current one.
@@ -332,7 +364,7 @@ class CoupledStepper:
                 raise StepInputError(str(exc)) from None
         else:
             n_clipped = 0
-        V1 = self.V if speed is None else self._check_speed(speed)
+        V1 = self.V if speed is None else checked_speed(speed, self.guideway, self.dt)
         dt = self.dt
         A = (V1 - self.V) / dt
         # position by compensated (Kahan) summation: exact to round-off over long runs, so
@@ -365,24 +397,28 @@ class CoupledStepper:
             gw.set_motion(self.s + tf * (self.V + 0.5 * A * tf), self.V + A * tf, A)
             p, pd, f = self._m_rows
             gw.remap_momentum_state(self.u, self.ud, p, pd, f, self.s, self.V)
-            self._end = (m.s1, m.V1)
+            self.step_end = (m.s1, m.V1)
         else:
             gw.set_motion(m.s1, m.V1, m.A)
             # in place: the previous state in this step's coordinates
             gw.remap_state(self.u, self.ud, self.udd)
 
     def _operator(self, steady: bool):
-        """The back-end's entry for the guideway's operator now: cached (:mod:`.operators`;
-        not while the speed changes, ``steady`` False) or built (:mod:`.affine_operator`
-        where it applies, else LAPACK's path)."""
+        """
+        Return the back-end's entry for the guideway's operator now.
+
+        Cached (:mod:`.operators`; not while the speed changes, ``steady`` False) or built
+        (:mod:`.affine_operator` where it applies, else LAPACK's path).
+        """
         key = self._cache.key_of(self.guideway, self.dt) if steady else None
         entry = self._cache.get(key)
         if entry is not None:
             self.n_operator_reuses += 1
             return entry
-        entry = None if self.affine is None else self.affine.entry(self._end, key is not None)
+        entry = None if self.affine is None else self.affine.entry(self.step_end,
+                                                                   key is not None)
         if entry is None:
-            op = self.builder.build(getattr(self, '_end', None), self.t + self.dt)
+            op = self.builder.build(self.step_end, self.t + self.dt)
             entry = self.backend.entry(op, kept=key is not None)
         if key is not None:
             self._cache.keep(key, entry)
@@ -390,9 +426,13 @@ class CoupledStepper:
 
     def commit(self, m: StepMotion, q_new, F, iterations: int, converged: bool,
                n_clipped: int):
-        """Take a back-end's successful step: the vehicle's new state ``q_new`` (three
-        arrays), the guideway's in the spare buffers, the forces ``F`` (N); count it.
-        Returns the previous force array (the back-end may reuse it)."""
+        """
+        Take a back-end's successful step and count it.
+
+        The vehicle's new state ``q_new`` (three arrays, SI), the guideway's in the spare
+        buffers, the forces ``F`` (N). Returns the previous force array (the back-end may
+        reuse it).
+        """
         self.t, self.s, self.V, self.A = m.t1, m.s1, m.V1, m.A
         self._s_comp = m.s_comp
         self.q, self.qd, self.qdd = q_new
@@ -407,8 +447,7 @@ class CoupledStepper:
         return old
 
     def _fall_back_to_numpy(self, exc) -> None:
-        """An installed Numba that cannot compile the kernel (a version this code does not
-        suit): warn once and continue on the NumPy path."""
+        """Warn once and go on with NumPy: Numba fails to compile the kernel (``exc``)."""
         warnings.warn(f'compiled step unavailable ({type(exc).__name__}: '
                       f'{str(exc).splitlines()[0] if str(exc) else ""}); using the NumPy path',
                       RuntimeWarning, stacklevel=4)
@@ -422,13 +461,6 @@ class CoupledStepper:
         """Swap the momentum scheme's new state in (after a successful step)."""
         self._m, self._m1 = self._m1, self._m
         self._m_rows, self._m1_rows = self._m1_rows, self._m_rows
-
-    def _effective_guideway(self, M, C, K):
-        """The guideway's effective matrix: :meth:`.laws.StepWeights.effective`, or the
-        momentum scheme's ``k^2 M + k C + K``."""
-        if self.momentum:
-            return self.ma.effective_stiffness(M, C, K)
-        return self.weights.effective(M, C, K)
 
     def deflection_field(self) -> tuple[np.ndarray, np.ndarray]:
         """Land positions (m) and guideway deflections (m, down +) of the mesh now."""
