@@ -1,5 +1,5 @@
 """
-``CoupledStepper.load_kernels``: Numba's cache loads before a run, the run is unchanged.
+``stepper.load_kernels``: Numba's cache loads before a run, the run is unchanged.
 
 A compiled function loads from Numba's on-disk cache at its first call in a process; the
 node calls ``load_kernels`` before its step loop, so that neither the first step nor the
@@ -13,6 +13,7 @@ import textwrap
 from maglev_sim_ros.core import compiled
 from maglev_sim_ros.core.params import load_scenario
 from maglev_sim_ros.core.simulation import make_stepper
+from maglev_sim_ros.core.stepper import load_kernels
 import numpy as np
 import pytest
 
@@ -34,17 +35,17 @@ def _run(st, steps=60, dv=0.002):
 
 def test_a_run_after_loading_is_bit_identical_and_counts_from_zero():
     loaded, cold, stepped = (make_stepper(BASE) for _ in range(3))
-    assert loaded.load_kernels() > 0.0
+    assert load_kernels(loaded) > 0.0
     stepped.step()
     stepped.reset()
     assert loaded.n_steps == 0 and loaded.t == 0.0
     assert loaded.affine.n_built == stepped.affine.n_built == 1
     np.testing.assert_array_equal(_run(loaded), _run(cold))
-    assert loaded.load_kernels() == 0.0  # only before the first step
+    assert load_kernels(loaded) == 0.0  # only before the first step
 
 
 def test_loading_needs_the_compiled_kernel():
-    assert make_stepper(BASE, kernel='numpy').load_kernels() == 0.0
+    assert load_kernels(make_stepper(BASE, kernel='numpy')) == 0.0
 
 
 def test_after_loading_the_first_speed_change_loads_nothing():
@@ -57,12 +58,13 @@ def test_after_loading_the_first_speed_change_loads_nothing():
         from maglev_sim_ros.core import affine_operator, compiled
         from maglev_sim_ros.core.params import load_scenario
         from maglev_sim_ros.core.simulation import make_stepper
+        from maglev_sim_ros.core.stepper import load_kernels
         sc = load_scenario('transrapid_shanghai').with_values(**{
             'simulation.dt': 0.001, 'simulation.speed': 300 / 3.6,
             'simulation.duration': 0.0})
         st = make_stepper(sc)
         assert not affine_operator._build.signatures
-        st.load_kernels()
+        load_kernels(st)
         print(len(affine_operator._build.signatures), len(compiled.advance.signatures))
     """)
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -69,6 +69,7 @@ Failure
 from __future__ import annotations
 
 import math
+import time
 from typing import NamedTuple
 import warnings
 
@@ -300,27 +301,6 @@ class CoupledStepper:
         fill_outputs(self, self._F, self._current, 0)
         return self.out
 
-    def load_kernels(self) -> float:
-        """
-        Load the compiled kernels now instead of in the first step of a run.
-
-        Returns the wall time it took (s). Numba loads a compiled function from its on-disk
-        cache at its first call in a process, over a second for the first one on this
-        project's 2-core machine: a realtime run's first deadlines, or a tenth of a short
-        fast run's wall time. One step loads the step kernel and, where it applies, the
-        builder of uncached operators (the first step's operator is always built); then
-        :meth:`reset` returns to the exact start, keeping that operator (the run that
-        follows is bit-identical to one without it). Does nothing (0.0) after the first
-        step or without the compiled kernel.
-        """
-        if self.n_steps or self.kernel != 'numba':
-            return 0.0
-        import time
-        t0 = time.perf_counter()
-        self.step()
-        self.reset()
-        return time.perf_counter() - t0
-
     def warm_up(self, max_wall_s: float = 3.0) -> int:
         """
         Fill the per-span operator cache before a run; returns the steps it took.
@@ -333,7 +313,6 @@ class CoupledStepper:
         """
         if self.n_steps or self.guideway.configuration_key() is None:
             return 0
-        import time
         t_end = time.perf_counter() + max_wall_s
         reuses = self.n_operator_reuses
         taken = 0
@@ -486,3 +465,24 @@ class CoupledStepper:
     def deflection_field(self) -> tuple[np.ndarray, np.ndarray]:
         """Land positions (m) and guideway deflections (m, down +) of the mesh now."""
         return self.guideway.deflection_field(self.u)
+
+
+def load_kernels(st: CoupledStepper) -> float:
+    """
+    Load the compiled kernels of ``st`` now instead of in the first step of its run.
+
+    Returns the wall time it took (s). Numba loads a compiled function from its on-disk
+    cache at its first call in a process, over a second for the first one on this
+    project's 2-core machine: a realtime run's first deadlines, or a tenth of a short
+    fast run's wall time. One step loads the step kernel and, where it applies, the
+    builder of uncached operators (the first step's operator is always built); then
+    ``st.reset`` returns to the exact start, keeping that operator (the run that
+    follows is bit-identical to one without it). Does nothing (0.0) after the first
+    step or without the compiled kernel.
+    """
+    if st.n_steps or st.kernel != 'numba':
+        return 0.0
+    t0 = time.perf_counter()
+    st.step()
+    st.reset()
+    return time.perf_counter() - t0

@@ -111,7 +111,6 @@ class MaglevSimNode(Node):
         self._speed_now = self.stepper.out.speed
         self._wall_running = 0.0
         self._t_start = None  # perf_counter() when the step loop started
-        self.kernel_load_s = 0.0  # s of wall time loading the compiled kernels, before it
         self.steps_total = 0
         self._executor = None
         self._last_diag = (time.perf_counter(), 0)
@@ -316,8 +315,6 @@ class MaglevSimNode(Node):
         """Set up the executor, connect or warm up by mode, publish step 0."""
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self)
-        # Numba's cache loads here, not in the first steps (a realtime deadline, a ramp)
-        self.kernel_load_s = self.stepper.load_kernels()
         self.pacing.start(self.settings.mode)
         self._publish_state(self.stepper.out)
         self._publish_diagnostics()

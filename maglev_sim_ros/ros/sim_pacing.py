@@ -17,6 +17,7 @@ import rclpy
 
 from .run_logic import LatenessStats
 from .sim_parts import FAST_DRAIN_PERIOD, LOG_THROTTLE, sleep_until, WARM_UP_WALL
+from ..core.stepper import load_kernels
 
 SKIP = object()  # a pacing function's "no step now"
 
@@ -38,6 +39,7 @@ class Pacing:
         self.lateness = LatenessStats() if mode == 'realtime' else None
         self._anchor_wall, self._anchor_step = 0.0, 0  # realtime: deadline of step 0
         self._next_drain = 0.0
+        self.kernel_load_s = 0.0  # s of wall time :meth:`start` took loading the kernels
 
     def reanchor(self) -> None:
         """Restart realtime's deadline sequence from now (after start, pause or reset)."""
@@ -45,7 +47,14 @@ class Pacing:
         self._anchor_step = self.node.steps_total
 
     def start(self, mode: str) -> None:
-        """Before step 0: lockstep waits for a controller, realtime warms the core up."""
+        """
+        Before step 0: load the compiled kernels, then by mode wait or warm up.
+
+        The kernels load from Numba's cache here (:func:`.load_kernels`, ``kernel_load_s``
+        in the summary), not in the first steps: a realtime run's first deadlines, a fast
+        run's wall time. Then lockstep waits for a controller, realtime warms the core up.
+        """
+        self.kernel_load_s = load_kernels(self.node.stepper)
         if mode == 'lockstep':
             self._wait_for_peers()
         elif mode == 'realtime':

@@ -288,7 +288,7 @@ def run_summary(node) -> dict:
     sim_time = steps * st.dt
     out = collections.OrderedDict(
         mode=st.mode, controller=st.controller, steps=steps, sim_time_s=sim_time,
-        wall_s=wall, kernel_load_s=node.kernel_load_s,
+        wall_s=wall, kernel_load_s=node.pacing.kernel_load_s,
         real_time_factor=sim_time / wall if wall > 0 else 0.0,
         steps_per_s=steps / wall if wall else 0.0,
         max_car_body_acceleration_m_s2=stats.peak_acc, min_gap_m=stats.min_gap,
