@@ -46,11 +46,6 @@ def _ament(monkeypatch):
         monkeypatch.setenv('AMENT_PREFIX_PATH', sys.prefix)
 
 
-def _clear_caches():
-    for f in (schemas._msg_text, schemas.message_definition, schemas.type_hash):
-        f.cache_clear()
-
-
 def _sections(text):
     """[(header or None, body)] of a ros2msg definition."""
     parts = text.split(f'\n{DELIM}\n')
@@ -79,7 +74,7 @@ def test_schema_text_has_rosbag2s_layout_on_its_own_test_definitions(tmp_path, m
     index.mkdir(parents=True)
     (index / 'rosbag2_test_msgdefs').write_text('')
     monkeypatch.setenv('AMENT_PREFIX_PATH', f'{tmp_path}{os.pathsep}{sys.prefix}')
-    _clear_caches()
+    schemas.clear_caches()
     try:
         expected = ('rosbag2_test_msgdefs/BasicMsg b\n'
                     '\n'
@@ -91,7 +86,7 @@ def test_schema_text_has_rosbag2s_layout_on_its_own_test_definitions(tmp_path, m
         with pytest.raises(schemas.DefinitionNotFoundError):
             schemas.message_definition('rosbag2_test_msgdefs/msg/Missing')
     finally:
-        _clear_caches()
+        schemas.clear_caches()
 
 
 def test_schema_dependency_order_matches_a_bag_rosbag2_wrote():
@@ -382,7 +377,7 @@ RECORD_LOOP = textwrap.dedent("""\
     from maglev_sim_ros.recording.recorder import Recorder
     r = Recorder(sys.argv[1])
     cid = r.add_channel('/clock', 'rosgraph_msgs/msg/Clock')
-    print('writer', r._proc.pid, flush=True)
+    print('writer', r.writer_pid, flush=True)
     k = 0
     while k < int(sys.argv[2]):
         stamp = k * 1_000_000
@@ -516,6 +511,7 @@ def test_writing_costs_the_caller_a_copy_not_the_disk(tmp_path):
 
 def test_frames_survive_a_stream_cut_anywhere(tmp_path):
     """The writer parses its input in pieces of any size (the pipe splits frames)."""
+    # the writer process's own loop on a pipe: an internal invariant, no public API to it
     from maglev_sim_ros.recording import _writer
     fd = os.open(tmp_path / 'pieces.mcap', os.O_WRONLY | os.O_CREAT, 0o644)
     session = _writer._Session(fd)
@@ -571,8 +567,8 @@ def test_a_writer_that_dies_fails_the_recording_with_its_reason(tmp_path):
     r = Recorder(tmp_path / 'dead.mcap')
     cid = r.add_channel('/clock', 'rosgraph_msgs/msg/Clock')
     assert r.write_channel(cid, bytes(12), 0) and r.poll() == 'ok'
-    r._proc.kill()
-    r._proc.wait()
+    os.kill(r.writer_pid, signal.SIGKILL)
+    os.waitid(os.P_PID, r.writer_pid, os.WEXITED | os.WNOWAIT)  # dead, left to the recorder
     end = time.monotonic() + 10
     while r.poll() == 'ok' and time.monotonic() < end:
         r.write_channel(cid, bytes(100_000), 1)  # fills the batch: sends, meets EPIPE

@@ -12,13 +12,14 @@ gives (the ``sim`` node gives the sim time of the step).
 
 Where the writing happens
     The file is written by a writer process (``python -m maglev_sim_ros.recording._writer``)
-    that the recorder starts; :meth:`Recorder.write` only appends the message, with a small
-    header, to a batch (one copy of the bytes), and the batch goes to the writer through a
-    pipe in non-blocking writes, every ``SEND_BYTES`` bytes or ``SEND_PERIOD_NS`` of stamp
-    time (and on :meth:`Recorder.poll`). So the caller never waits on the disk, and the
-    writer's Python work (the ``mcap`` writer costs ~4 us a message here) runs beside it
-    instead of taking its interpreter lock. A writer that falls behind by more than
-    ``MAX_BACKLOG`` bytes stops the recording (below).
+    that the recorder starts and feeds through a :class:`.writer_link.WriterLink`
+    (:attr:`Recorder.writer_pid` is its process id); :meth:`Recorder.write` only appends
+    the message, with a small header, to a batch (one copy of the bytes), and the batch
+    goes to the writer through a pipe in non-blocking writes, every ``SEND_BYTES`` bytes
+    or ``SEND_PERIOD_NS`` of stamp time (and on :meth:`Recorder.poll`). So the caller
+    never waits on the disk, and the writer's Python work (the ``mcap`` writer costs ~4 us
+    a message here) runs beside it instead of taking its interpreter lock. A writer that
+    falls behind by more than ``MAX_BACKLOG`` bytes stops the recording (below).
 
 Crash tolerance
     The writer ends the chunk in progress and writes it out at least every
@@ -43,17 +44,13 @@ Failures
 from __future__ import annotations
 
 import errno
-import fcntl
 import json
 import os
 from pathlib import Path
-import select
 import struct
-import subprocess
-import sys
-import time
 
 from . import schemas
+from .writer_link import WriterLink
 
 CHUNK_SIZE = 256 * 1024  # bytes of uncompressed messages per chunk, at most (about)
 FLUSH_PERIOD_NS = 500_000_000  # stamp time between chunk flushes in the writer
@@ -61,7 +58,6 @@ IDLE_FLUSH = 0.25  # s of wall time without input after which the writer flushes
 SEND_BYTES = 64 * 1024  # a batch this large goes to the writer
 SEND_PERIOD_NS = 100_000_000  # stamp time after which a batch goes to the writer anyway
 MAX_BACKLOG = 256 * 1024 * 1024  # bytes the writer may fall behind before it is given up
-PIPE_SIZE = 1024 * 1024  # requested capacity of the pipe to the writer (Linux)
 CLOSE_TIMEOUT = 60.0  # s the writer may take to finish the file at close()
 COMPRESSIONS = ('zstd', 'lz4', 'none')
 METADATA_NAME = 'maglev_sim_ros'
@@ -109,19 +105,13 @@ class Recorder:
         self._channels = {}  # topic -> (channel id, type name)
         self._topics = []  # channel id - 1 -> topic
         self._counts = []  # channel id - 1 -> messages handed to the writer
-        self._written = None  # topic -> messages the writer reports in the file (at close)
         self._batch = bytearray()
         self._send_at = SEND_BYTES  # batch length at which write() sends
         self._sent_stamp = None
         self._status = 'ok'
         self._closed = False
-        self._proc = None
-        self._out = None
-        self._status_buf = b''
-        self._writer_error = ''
-        self._writer_said = ''  # its last line that is not a status (a traceback's last)
+        self._link = None  # the writer process (None if it was never started)
         self.last_stamp_ns = None
-        self.writer_cpu_s = None  # CPU time of the writer process (s), known after close()
         if self.path.is_dir():  # not an existing file to keep: a path that cannot be a file
             self._fail(f'cannot open {self.path}: Is a directory')
             return
@@ -146,17 +136,8 @@ class Recorder:
 
     # ------------------------------------------------------------------ set-up
     def _start_writer(self, fd, compression, chunk_size, flush_period_ns, library):
-        self._proc = subprocess.Popen(
-            [sys.executable, '-m', 'maglev_sim_ros.recording._writer', str(fd)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            pass_fds=(fd,), start_new_session=True)  # Ctrl-C reaches the caller only
-        self._out = self._proc.stdin.fileno()
-        try:
-            fcntl.fcntl(self._out, fcntl.F_SETPIPE_SZ, PIPE_SIZE)
-        except (AttributeError, OSError):
-            pass  # the default capacity (64 KiB) works too, with a larger backlog
-        os.set_blocking(self._out, False)
-        os.set_blocking(self._proc.stdout.fileno(), False)
+        """Start the writer process on ``fd`` and queue its settings, the first frame."""
+        self._link = WriterLink(fd)
         if library is None:
             import mcap
             library = (f'maglev_sim_ros {package_version()}; '
@@ -289,18 +270,12 @@ class Recorder:
         batch = self._batch
         if not batch or self._status != 'ok':
             return
-        try:
-            while batch:
-                n = os.write(self._out, batch)
-                del batch[:n]  # a bytearray drops its head without moving the rest
-        except BlockingIOError:  # the pipe is full: try again when SEND_BYTES more wait
-            if len(batch) > MAX_BACKLOG:
-                self._fail(f'the writer fell {len(batch) / 2**20:.0f} MiB behind '
-                           f'(disk too slow?)')
-        except OSError:  # the writer is gone (EPIPE): say why, if it said
-            self._read_status()
-            self._fail(self._writer_error or self._ended())
-        self._send_at = len(self._batch) + SEND_BYTES
+        if not self._link.send(batch):  # the writer is gone: say why, if it said
+            self._fail(self._link.error or self._link.ended())
+        elif len(batch) > MAX_BACKLOG:  # the pipe stays full: the disk is too slow
+            self._fail(f'the writer fell {len(batch) / 2**20:.0f} MiB behind '
+                       f'(disk too slow?)')
+        self._send_at = len(self._batch) + SEND_BYTES  # else again when SEND_BYTES more wait
 
     # ------------------------------------------------------------------ status
     def poll(self) -> str:
@@ -311,9 +286,9 @@ class Recorder:
         """
         if self._status == 'ok':
             self._send()
-            self._read_status()
-            if self._writer_error:
-                self._fail(self._writer_error)
+            self._link.read_status()
+            if self._link.error:
+                self._fail(self._link.error)
         return self._status
 
     def flush(self) -> None:
@@ -321,39 +296,8 @@ class Recorder:
         self._frame(FLUSH, 0, 0, 0, b'')
         self._send()
 
-    def _read_status(self) -> None:
-        out = self._proc.stdout if self._proc is not None else None
-        if out is None:
-            return
-        try:
-            while True:
-                chunk = os.read(out.fileno(), 65536)
-                if not chunk:
-                    break
-                self._status_buf += chunk
-        except (BlockingIOError, OSError):
-            pass
-        *lines, self._status_buf = self._status_buf.split(b'\n')
-        for line in lines:
-            kind, _, text = line.decode('utf-8', 'replace').partition(' ')
-            if kind == 'error' and not self._writer_error:
-                self._writer_error = text
-            elif kind != 'done' and line.strip():
-                self._writer_said = line.decode('utf-8', 'replace').strip()
-            elif kind == 'done':
-                try:
-                    done = json.loads(text)
-                    self._written = done['in_file']
-                    self.writer_cpu_s = float(done['cpu_s'])
-                except (ValueError, KeyError, TypeError):
-                    self._writer_said = f'unreadable final status {text[:200]!r}'
-
-    def _ended(self) -> str:
-        code = self._proc.poll() if self._proc is not None else None
-        why = f' ({self._writer_said})' if self._writer_said else ''
-        return f'the writer process ended (code {code}) before finishing the file{why}'
-
     def _fail(self, reason: str) -> None:
+        """Stop the recording for ``reason`` (the first reason stays); drop the batch."""
         if self._status == 'ok':
             self._status = f'failed: {reason}'
             self._batch = bytearray()
@@ -375,9 +319,25 @@ class Recorder:
         Handed to the writer while recording; after :meth:`close`, what the writer reports the file
         holds (less, after a failure).
         """
-        if self._written is not None:
-            return {t: int(self._written.get(t, 0)) for t in self._topics}
+        written = self._link.in_file if self._link is not None else None
+        if written is not None:
+            return {t: int(written.get(t, 0)) for t in self._topics}
         return dict(zip(self._topics, self._counts))
+
+    @property
+    def writer_cpu_s(self):
+        """Return the CPU time of the writer process (s), None until :meth:`close`."""
+        return self._link.cpu_s if self._link is not None else None
+
+    @property
+    def writer_pid(self):
+        """
+        Return the process id of the writer process, None if it was never started.
+
+        It is a child of the recording process until :meth:`close`; for watching its CPU
+        time or memory, and for tests of a writer that dies.
+        """
+        return self._link.pid if self._link is not None else None
 
     # ------------------------------------------------------------------ end
     def close(self, timeout: float = CLOSE_TIMEOUT) -> str:
@@ -390,50 +350,16 @@ class Recorder:
         if self._closed:
             return self._status
         self._closed = True
-        proc = self._proc
-        if proc is None:
+        link = self._link
+        if link is None:
             return self._status
-        deadline = time.monotonic() + timeout
-        if self._status == 'ok':
-            os.set_blocking(self._out, True)
-            try:
-                while self._batch:
-                    n = os.write(self._out, self._batch)
-                    del self._batch[:n]
-            except OSError:
-                pass  # the writer is gone: its status line says why
-        try:
-            proc.stdin.close()
-        except OSError:
-            pass
-        out = proc.stdout.fileno()
-        while True:  # the writer's last lines, until it closes its end
-            left = deadline - time.monotonic()
-            if left <= 0:
-                break
-            ready, _, _ = select.select([out], [], [], left)
-            if not ready:
-                continue
-            try:
-                chunk = os.read(out, 65536)
-            except BlockingIOError:
-                continue
-            if not chunk:
-                break
-            self._status_buf += chunk
-        self._status_buf += b'\n'
-        self._read_status()
-        try:
-            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            self._fail(f'the writer did not finish the file within {timeout:g} s')
-        proc.stdout.close()
-        if self._writer_error:
-            self._fail(self._writer_error)
-        elif self._written is None:
-            self._fail(self._ended())
+        late = link.finish(self._batch if self._status == 'ok' else None, timeout)
+        if late:
+            self._fail(late)
+        if link.error:
+            self._fail(link.error)
+        elif link.in_file is None:
+            self._fail(link.ended())
         return self._status
 
     def __enter__(self):

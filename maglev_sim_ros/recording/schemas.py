@@ -159,6 +159,17 @@ def type_hash(type_name: str) -> str:
     return ''
 
 
+def clear_caches() -> None:
+    """
+    Forget the ``.msg`` texts, definitions and type hashes read so far.
+
+    Each is read from the installed files once per process; call this after those files or
+    ``AMENT_PREFIX_PATH`` changed (a test that installs definitions of its own does).
+    """
+    for cached in (_msg_text, message_definition, type_hash):
+        cached.cache_clear()
+
+
 # ---------------------------------------------------------------------------- QoS
 def _policy(value, names: dict, what: str) -> str:
     if isinstance(value, str):
