@@ -20,11 +20,8 @@ NOT_YET_CLEAN = (
     'maglev_sim_ros/core/operators.py', 'maglev_sim_ros/core/compiled.py',
     'maglev_sim_ros/core/mem_patch.py',
     'maglev_sim_ros/core/stepper.py',
-    # maglev_sim_ros/tools/
-    'maglev_sim_ros/tools/analyze.py',
-    'maglev_sim_ros/tools/study.py',
     # test/
-    'test/test_analyze.py', 'test/test_compiled.py', 'test/test_stepper.py',
+    'test/test_compiled.py', 'test/test_stepper.py',
 )
 
 

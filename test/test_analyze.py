@@ -1,4 +1,5 @@
-"""``analyze``: its CSVs, plots and summary hold the recorded numbers.
+"""
+``analyze``: its CSVs, plots and summary hold the recorded numbers.
 
 On fixtures written with the ``mcap`` writer (:mod:`recording_fixtures`) the CSVs are
 compared value by value with the decoded messages; on real ``sim`` runs recorded by the
@@ -9,21 +10,20 @@ two speeds are compared side by side.
 import csv
 import json
 import math
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip('rclpy')
 
-from geometry_msgs.msg import AccelStamped  # noqa: E402
+from geometry_msgs.msg import AccelStamped  # noqa: E402, I100 (after the skip)
+from maglev_sim_ros.ros import messages as m  # noqa: E402
+from maglev_sim_ros.tools import analyze as an  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from recording_fixtures import write_fixture  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-
-from maglev_sim_ros.ros import messages as m  # noqa: E402
-from maglev_sim_ros.tools import analyze as an  # noqa: E402
 
 BIN = Path(sys.executable).parent
 ANALYZE = BIN / 'analyze'
@@ -344,8 +344,12 @@ def test_a_closed_loop_run_summary_counts_the_commands_it_recorded(tmp_path):
 
 @pytest.mark.ros
 def test_a_run_with_a_reset_gives_the_node_summary(tmp_path):
-    """After a reset the stamps restart at 0 (the log time goes on): steps, peaks and the
-    digest still follow the node's definitions (the reset's initial state counts)."""
+    """
+    After a reset the stamps restart at 0 (the log time goes on).
+
+    Steps, peaks and the digest still follow the node's definitions (the reset's initial
+    state counts).
+    """
     from rosgraph_msgs.msg import Clock
     from rclpy.qos import qos_profile_sensor_data
     from test_ros_sim import _domain_id, Peer, summary_of

@@ -3,9 +3,8 @@ The package's code stays in parts a reader can take in (issue 12).
 
 No module over 600 lines, no class over 300, no function over 80, a docstring on every
 module and class saying its one job, and in the ROS glue (``ros/``) on every function too
-(the limits are :mod:`code_shape`'s).  Files still over a limit are listed in
-:data:`ALLOWED` with what of them breaks it; the list may only shrink: an entry that no
-longer matches a finding fails the test too, so that it is removed.
+(the limits are :mod:`code_shape`'s). No module is excepted: a part that grows past a
+limit is split by its jobs, not let through.
 """
 
 from pathlib import Path
@@ -13,17 +12,6 @@ from pathlib import Path
 from code_shape import FUNCTION_LINES, shape_findings
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'maglev_sim_ros'
-
-#: path relative to the package -> the findings of it that are known and being shrunk
-#: (each a piece of :func:`code_shape.shape_findings`' text)
-ALLOWED = {
-    # the recorder: its channel bookkeeping to move out of the class
-    'recording/recorder.py': ('class Recorder has',),
-    # analyze: its plots to move into a module of their own
-    'tools/analyze.py': ('analyze.py has', 'function plot_runs has'),
-    # the report: one function per finding instead of one for all rows
-    'tools/report.py': ('function _rows has',),
-}
 
 
 def _findings():
@@ -34,21 +22,9 @@ def _findings():
             yield rel, finding
 
 
-def _allowed(rel, finding):
-    """Whether ``finding`` in the module ``rel`` is a known one (:data:`ALLOWED`)."""
-    return any(piece in finding for piece in ALLOWED.get(rel, ()))
-
-
 def test_modules_classes_and_functions_stay_within_their_limits():
-    new = [f'{rel}: {finding}' for rel, finding in _findings() if not _allowed(rel, finding)]
-    assert not new, f'over the limits (or without a docstring): {new}'
-
-
-def test_the_allow_list_only_names_what_is_still_too_big():
-    found = list(_findings())
-    stale = [(rel, piece) for rel, pieces in ALLOWED.items() for piece in pieces
-             if not any(r == rel and piece in f for r, f in found)]
-    assert not stale, f'these meet their limits now: remove them from ALLOWED: {stale}'
+    found = [f'{rel}: {finding}' for rel, finding in _findings()]
+    assert not found, f'over the limits (or without a docstring): {found}'
 
 
 def test_the_check_sees_a_function_that_is_too_long_and_one_without_a_docstring(tmp_path):

@@ -1,4 +1,5 @@
-"""``analyze``: turn recordings into plots, one CSV per topic, a summary and a comparison.
+"""
+``analyze``: turn recordings into plots, one CSV per topic, a summary and a comparison.
 
 ::
 
@@ -86,13 +87,12 @@ import sys
 
 import numpy as np
 
-from ..recording.reader import open_recording, recover, RecordingError
+from .analyze_plots import plot_runs
 from .cli import BadOption, OneLineParser
+from ..recording.reader import open_recording, RecordingError, recover
 
 EXIT_BAD_INPUT = 2
-COMFORT_LIMIT = 0.6  # m/s^2: the car-body acceleration limit drawn on the plots
-N_MAGNETS = 8
-MAGNET_NAMES = tuple(f'magnet_{k}' for k in range(1, N_MAGNETS + 1))
+N_MAGNETS = 8  # magnets of the node's layouts (``ros.messages``), front to rear
 #: the node's summary keys taken from its last diagnostics message, as ints
 COUNTERS = ('commands_received', 'commands_rejected', 'commands_clamped', 'commands_stale',
             'commands_unattributed', 'commands_ignored', 'command_timeouts',
@@ -181,7 +181,7 @@ def _cell(v):
 
 
 def csv_name(topic: str) -> str:
-    """The CSV file name of a topic: ``/car_body/accel`` -> ``car_body_accel.csv``."""
+    """Return the CSV file name of a topic: ``/car_body/accel`` -> ``car_body_accel.csv``."""
     return re.sub(r'[^A-Za-z0-9_.-]+', '_', topic.strip('/')) + '.csv'
 
 
@@ -260,9 +260,33 @@ class Run:
             diags.append((t, _level(msg.status[0].level),
                           {kv.key: kv.value for kv in msg.status[0].values}))
 
+    # -------------------------------------------------------------- series
+    def feedback(self, k: int):
+        """
+        Return the times (s) and the ``k``-th block of ``magnet_feedback``, one column a magnet.
+
+        ``k`` 0: absolute velocity (m/s), 1: acceleration (m/s^2), 2: current (A); vertical
+        down +. ``(None, None)`` when the run holds no feedback of the node's layout.
+        """
+        fb = self.series.get('feedback')
+        if fb is None or fb.ndim != 2 or fb.shape[1] < 3 * N_MAGNETS:
+            return None, None
+        return self.series['fb_t'], fb[:, k * N_MAGNETS:(k + 1) * N_MAGNETS]
+
+    def midspan(self):
+        """
+        Return the times (s) and the mid-span displacement under the car body (m, down +).
+
+        ``(None, None)`` when the run holds no ``guideway_state`` of the node's layout.
+        """
+        gw = self.series.get('guideway')
+        if gw is None or gw.ndim != 2 or gw.shape[1] <= 2 * N_MAGNETS:
+            return None, None
+        return self.series['gw_t'], gw[:, 2 * N_MAGNETS]
+
     # -------------------------------------------------------------- summary
     def summary(self) -> dict:
-        """The run's summary (module docstring), from the recorded messages."""
+        """Compute the run's summary from the recorded messages (keys: module docstring)."""
         s = self.series
         out = collections.OrderedDict()
         last = self.diagnostics[-1][2] if self.diagnostics else {}
@@ -306,15 +330,12 @@ class Run:
         # beyond the node's summary line
         out['duration_s'] = ((self.last_ns - self.first_ns) * 1e-9
                              if self.first_ns is not None else 0.0)
-        gw = s.get('guideway', np.zeros((0, 2 * N_MAGNETS + 1)))
-        out['max_midspan_displacement_m'] = (float(np.abs(gw[:, 2 * N_MAGNETS]).max())
-                                             if gw.size else None)
-        fb = s.get('feedback', np.zeros((0, 3 * N_MAGNETS)))
-        cur = fb[:, 2 * N_MAGNETS:3 * N_MAGNETS] if fb.size else fb
-        out['max_current_a'] = float(cur.max()) if cur.size else None
-        out['min_current_a'] = float(cur.min()) if cur.size else None
-        macc = fb[:, N_MAGNETS:2 * N_MAGNETS] if fb.size else fb
-        out['max_magnet_acceleration_m_s2'] = float(np.abs(macc).max()) if macc.size else None
+        _, mid = self.midspan()
+        out['max_midspan_displacement_m'] = _peak(mid)
+        _, cur = self.feedback(2)
+        out['max_current_a'] = float(cur.max()) if _filled(cur) else None
+        out['min_current_a'] = float(cur.min()) if _filled(cur) else None
+        out['max_magnet_acceleration_m_s2'] = _peak(self.feedback(1)[1])
         out['fault_events'] = self._fault_events()
         out['commands_recorded'] = len(s.get('cmd_t', ()))
         out['speed_commands_recorded'] = len(s.get('speed_cmd_t', ()))
@@ -329,7 +350,7 @@ class Run:
         return out
 
     def _digest(self) -> str:
-        """The node's digest: SHA-256 of the 8 x 8 per-magnet rows of every state."""
+        """Rebuild the node's digest: SHA-256 of the 8 x 8 per-magnet rows of every state."""
         s = self.series
         ms_gap, ms_rate, ms_force = s['gap'], s['gap_rate'], s['force']
         fb = s.get('feedback')
@@ -385,6 +406,16 @@ def _float(v) -> float:
         return 0.0
 
 
+def _filled(a) -> bool:
+    """Return whether ``a`` is an array with at least one value."""
+    return a is not None and a.size > 0
+
+
+def _peak(a):
+    """Return the largest ``|value|`` of ``a`` as a float, None if it holds none."""
+    return float(np.abs(a).max()) if _filled(a) else None
+
+
 def _json_safe(v):
     if isinstance(v, float) and not math.isfinite(v):
         return None
@@ -393,104 +424,6 @@ def _json_safe(v):
     if isinstance(v, list):
         return [_json_safe(x) for x in v]
     return v
-
-
-# ---------------------------------------------------------------------------- plots
-def plot_runs(runs, out: Path) -> list:
-    """The PNG plots of ``runs`` (overlaid) into ``out``; returns the file names."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    files = []
-    multi = len(runs) > 1
-
-    def per_magnet(fname, title, ylabel, get, scale=1.0):
-        fig, axes = plt.subplots(4, 2, figsize=(11, 9), sharex=True)
-        for j, ax in enumerate(axes.T.ravel()):
-            for run in runs:
-                t, y = get(run)
-                if y is not None and len(y):
-                    ax.plot(t, y[:, j] * scale, lw=0.8, label=run.label)
-            ax.set_title(MAGNET_NAMES[j], fontsize=9)
-            ax.grid(True, lw=0.3)
-        for ax in axes[-1]:
-            ax.set_xlabel('sim time (s)')
-        for ax in axes[:, 0]:
-            ax.set_ylabel(ylabel)
-        if multi:
-            axes[0, 0].legend(fontsize=8)
-        fig.suptitle(title)
-        fig.tight_layout()
-        fig.savefig(out / fname, dpi=90)
-        plt.close(fig)
-        files.append(fname)
-
-    def feedback(k):
-        def get(run):
-            fb = run.series.get('feedback')
-            if fb is None:
-                return None, None
-            return run.series['fb_t'], fb[:, k * N_MAGNETS:(k + 1) * N_MAGNETS]
-        return get
-
-    per_magnet('gaps.png', 'Air gap per magnet', 'gap (mm)',
-               lambda r: (r.series.get('ms_t'), r.series.get('gap')), 1e3)
-    per_magnet('currents.png', 'Magnet current', 'current (A)', feedback(2))
-    per_magnet('magnet_accelerations.png', 'Magnet vertical acceleration (down +)',
-               'acceleration (m/s$^2$)', feedback(1))
-
-    fig, ax = plt.subplots(figsize=(10, 4.5))
-    for run in runs:
-        if 'acc_z' in run.series:
-            ax.plot(run.series['acc_t'], run.series['acc_z'], lw=0.8, label=run.label)
-    for y in (COMFORT_LIMIT, -COMFORT_LIMIT):
-        ax.axhline(y, color='red', ls='--', lw=1.0)
-    ax.plot([], [], color='red', ls='--', label=f'comfort limit +-{COMFORT_LIMIT} m/s$^2$')
-    ax.set_xlabel('sim time (s)')
-    ax.set_ylabel('vertical acceleration, z up (m/s$^2$)')
-    ax.set_title('Car-body vertical acceleration')
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / 'car_body_acceleration.png', dpi=90)
-    plt.close(fig)
-    files.append('car_body_acceleration.png')
-
-    fig, ax = plt.subplots(figsize=(10, 4.5))
-    for run in runs:
-        gw = run.series.get('guideway')
-        if gw is not None:
-            ax.plot(run.series['gw_t'], gw[:, 2 * N_MAGNETS] * 1e3, lw=0.8, label=run.label)
-    ax.set_xlabel('sim time (s)')
-    ax.set_ylabel('mid-span displacement, down + (mm)')
-    ax.set_title('Guideway mid-span displacement (span under the car body)')
-    ax.grid(True, lw=0.3)
-    if multi:
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / 'midspan_displacement.png', dpi=90)
-    plt.close(fig)
-    files.append('midspan_displacement.png')
-
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    for run in runs:
-        if 'speed' in run.series:
-            a1.plot(run.series['vs_t'], run.series['speed'], lw=0.8, label=run.label)
-            a2.plot(run.series['vs_t'], run.series['position'], lw=0.8, label=run.label)
-    a1.set_ylabel('speed (m/s)')
-    a2.set_ylabel('position (m)')
-    a2.set_xlabel('sim time (s)')
-    a1.set_title('Speed and position along the line')
-    for a in (a1, a2):
-        a.grid(True, lw=0.3)
-    if multi:
-        a1.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / 'speed_position.png', dpi=90)
-    plt.close(fig)
-    files.append('speed_position.png')
-    return files
 
 
 # ---------------------------------------------------------------------------- comparison
@@ -541,7 +474,8 @@ def _labels(paths) -> list:
 
 
 def analyze(paths, out, notes=None) -> list:
-    """Analyse ``paths`` into the folder ``out`` (module docstring); returns the summaries.
+    """
+    Analyse ``paths`` into the folder ``out`` (module docstring); return the summaries.
 
     ``notes``: a list that receives one line per recording that was cut short.
     """

@@ -1,4 +1,5 @@
-"""``study``: run the paper's checks and parameter studies from the command line.
+"""
+``study``: run the paper's checks and parameter studies from the command line.
 
 Every subcommand that takes ``--out DIR`` writes ``DIR/<name>.json`` as
 ``{"study": ..., "parameters": {...}, "results": {...}}`` (``parameters`` holds the whole
@@ -35,15 +36,15 @@ import time
 
 import numpy as np
 
-from ..core import params as params_mod
 from . import trip_study
+from ..core import params as params_mod
 
 #: figures: small PNGs
 DPI = 90
 
 
 def package_version() -> str:
-    """The installed package's version (``unknown`` outside an installation)."""
+    """Return the installed package's version (``unknown`` outside an installation)."""
     try:
         from importlib.metadata import version
         return version('maglev_sim_ros')
@@ -90,8 +91,12 @@ def _save(fig, out_dir: str, name: str) -> None:
 
 
 def parse_set(items) -> dict:
-    """``['a.b=1e7', ...]`` -> ``{'a.b': 1e7}``; values as numbers where they read as one,
-    ``none``/``null`` as None, ``true``/``false`` as booleans, else strings."""
+    """
+    Parse ``--set`` items: ``['a.b=1e7', ...]`` -> ``{'a.b': 1e7}``.
+
+    Values as numbers where they read as one, ``none``/``null`` as None, ``true``/``false``
+    as booleans, else strings.
+    """
     changes = {}
     for item in items or ():
         name, eq, text = item.partition('=')
@@ -356,7 +361,12 @@ def _plot_window(res, ax):
 
 
 def _study(name, fn_name, default_scenario, plot, layout=(1, 1), size=(7, 4)):
-    """A subcommand running ``core.paper_studies.<fn_name>`` on the runner, writing JSON and PNG."""
+    """
+    Return the subcommand ``name``: ``core.paper_studies.<fn_name>`` on the runner.
+
+    The command writes the study's JSON and its PNG (``plot`` on a ``layout`` grid of axes,
+    ``size`` in inches) and returns the exit code.
+    """
     def command(args) -> int:
         from ..core import paper_studies
         t0 = time.perf_counter()
@@ -519,7 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_latency(sub, _common)
 
     pp = sub.add_parser('paper', help='every study above, then DIR/REPORT.md against the '
-                                      'paper\'s findings')
+                                      "paper's findings")
     _common(pp)
     pp.set_defaults(func=cmd_paper)
 
@@ -527,7 +537,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(a)
     a.add_argument('--param', required=True, help='dotted name, e.g. guideway.k_c')
     a.add_argument('--values', required=True, nargs='+',
-                   help='values in SI units (none: the parameter\'s None, e.g. continuous)')
+                   help="values in SI units (none: the parameter's None, e.g. continuous)")
     a.add_argument('--speed-kmh', type=float, help='speed, km/h')
     a.add_argument('--solver', choices=('mem', 'fem'), help='guideway solver')
     a.set_defaults(func=cmd_sweep)
