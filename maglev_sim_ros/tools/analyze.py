@@ -12,7 +12,7 @@ One recording: ``DIR`` receives
 - plotted against the log time (the sim time, going on across a reset):
   ``gaps.png``, ``currents.png``, ``magnet_accelerations.png`` (per magnet),
   ``car_body_acceleration.png`` (with the +-0.6 m/s^2 comfort limit drawn),
-  ``midspan_displacement.png``, ``speed_position.png``;
+  ``midspan_displacement.png``, ``speed_position.png`` (drawn by :mod:`.analyze_plots`);
 - one CSV per topic (``/car_body/accel`` -> ``car_body_accel.csv``), one row per message, a
   header row; columns ``log_time_ns`` then the message flattened: joint names for
   ``JointState`` (``magnet_1`` ... when one of position/velocity/effort is filled, else
