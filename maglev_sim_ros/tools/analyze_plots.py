@@ -16,31 +16,22 @@ Draw the PNG figures of ``analyze``: one function per figure, the runs overlaid.
 - ``speed_position.png``: speed (m/s) and position along the line (m).
 
 A legend names the runs when there are several (the car-body figure always has one, for
-the limit). matplotlib draws with its ``Agg`` back-end (no display needed).
+the limit). matplotlib draws as :mod:`.figures` sets it up (``Agg``, no display needed).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from .figures import pyplot as _pyplot, save
+
 COMFORT_LIMIT = 0.6  # m/s^2: the car-body acceleration limit drawn on the plots
-DPI = 90  # dots per inch of the PNG files
 LINE_WIDTH = 0.8  # points, of every run's line
 
 
-def _pyplot():
-    """Return ``matplotlib.pyplot`` on the ``Agg`` back-end (imported on first use)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _save(fig, out: Path, name: str) -> str:
-    """Lay out ``fig``, write it to ``out / name`` and close it; return ``name``."""
-    fig.tight_layout()
-    fig.savefig(out / name, dpi=DPI)
-    _pyplot().close(fig)
+    """Write ``fig`` to ``out / name`` (a PNG) and close it; return ``name``."""
+    save(fig, out / name)
     return name
 
 

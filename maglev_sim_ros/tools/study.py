@@ -37,10 +37,8 @@ import time
 import numpy as np
 
 from . import trip_study
+from .figures import pyplot as _figure, save
 from ..core import params as params_mod
-
-#: figures: small PNGs
-DPI = 90
 
 
 def package_version() -> str:
@@ -77,17 +75,9 @@ def _write(out_dir: str, name: str, parameters: dict, results: dict) -> str:
     return path
 
 
-def _figure():
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _save(fig, out_dir: str, name: str) -> None:
-    fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, f'{name}.png'), dpi=DPI)
-    _figure().close(fig)
+    """Write ``fig`` to ``out_dir/<name>.png`` and close it."""
+    save(fig, os.path.join(out_dir, f'{name}.png'))
 
 
 def parse_set(items) -> dict:
