@@ -65,15 +65,19 @@ class WriterLink:
         :attr:`error` or :meth:`ended` says why.
         """
         try:
-            while batch:
-                n = os.write(self._out, batch)
-                del batch[:n]
+            self._write(batch)
         except BlockingIOError:  # the pipe is full: the rest waits for the next send
             pass
         except OSError:  # the writer is gone (EPIPE): take in what it said last
             self.read_status()
             return False
         return True
+
+    def _write(self, data: bytearray) -> None:
+        """Write ``data`` to the writer's input, dropping what is written from its head."""
+        while data:
+            n = os.write(self._out, data)
+            del data[:n]
 
     def read_status(self) -> None:
         """Take in the status lines the writer has written so far (never blocks)."""
@@ -125,9 +129,7 @@ class WriterLink:
         if rest:
             os.set_blocking(self._out, True)
             try:
-                while rest:
-                    n = os.write(self._out, rest)
-                    del rest[:n]
+                self._write(rest)
             except OSError:
                 pass  # the writer is gone: its status line says why
         try:
