@@ -77,15 +77,20 @@ def _read_mcap(path):
 
 
 def _read_rosbags(path):
-    """{topic: [(log_time, msg)]} with rosbags, types from the file's schemas only."""
+    """
+    Read a recording with rosbags, types from the file's schemas only.
+
+    Returns ({topic: message count}, {topic: (log_time, last message deserialised)}).
+    """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
-    got = {}
+    counts, last = {}, {}
     with AnyReader([Path(path)], default_typestore=get_typestore(Stores.EMPTY)) as reader:
         for conn, stamp, raw in reader.messages():
-            got.setdefault(conn.topic, []).append((stamp, reader.deserialize(raw,
-                                                                             conn.msgtype)))
-    return got
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            last[conn.topic] = (stamp, raw, conn.msgtype)
+        last = {t: (stamp, reader.deserialize(raw, ty)) for t, (stamp, raw, ty) in last.items()}
+    return counts, last
 
 
 def _streaming(path):
@@ -127,8 +132,10 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
                 RELIABLE if t == '/diagnostics' else qos_profile_sensor_data, raw=True)
     cmd_pub = peer.node.create_publisher(Float64MultiArray, 'commands', COMMAND_BEST_EFFORT)
     speed_pub = peer.node.create_publisher(Float64, 'speed_command', RELIABLE)
-    # 20 s of sim time, 2-4 s of wall time: long enough for discovery
-    p = peer.sim(mode='fast', duration=20.0, publish_rate=0.0, diagnostics_period=0.1,
+    # 10 s of sim time, 1-2 s of wall time after the kernels load: long enough for
+    # discovery (the subscriptions exist before the node starts)
+    # (the state topics at 200 Hz, /clock every step: a third of the messages to decode)
+    p = peer.sim(mode='fast', duration=10.0, publish_rate=200.0, diagnostics_period=0.1,
                  record=str(path))
     hashes = {}
     k = 0
@@ -151,7 +158,8 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
     expected = dict(s['published'], **{'/commands': s['commands_received'],
                                        '/speed_command': s['speed_commands_received']})
     assert s['recorded'] == expected
-    assert s['published']['/magnet_states'] == s['steps'] + 1  # the initial state too
+    assert s['published']['/magnet_states'] == s['steps'] // 5 + 1  # the initial state too
+    assert s['published']['/clock'] == s['steps'] + 1
     assert s['commands_ignored'] == s['commands_received']  # the built-in law runs
 
     header, summary, recorded, channels, meta = _read_mcap(path)
@@ -180,7 +188,7 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
     # received messages are stamped with the sim time at which they were taken
     for topic in ('/commands', '/speed_command'):
         for log_time, _, _, _ in recorded.get(topic, []):
-            assert log_time % 1_000_000 == 0 and 0 <= log_time <= 20_000_000_000
+            assert log_time % 1_000_000 == 0 and 0 <= log_time <= 10_000_000_000
     # diagnostics say what the recording does
     last_diag = m.diagnostics_values(deserialize_message(got['/diagnostics'][-1],
                                                          DiagnosticArray))
@@ -211,16 +219,15 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
     assert scenario['simulation']['dt'] == 0.001 and 'guideway' in scenario
     assert rec['package_version'] == '0.1.0'
     # the second reader, from the schemas in the file alone
-    other = _read_rosbags(path)
-    assert {t: len(v) for t, v in other.items()} == {
-        t: len(v) for t, v in recorded.items() if v}
-    stamp, ms = other['/magnet_states'][-1]
+    counts, other = _read_rosbags(path)
+    assert counts == {t: len(v) for t, v in recorded.items() if v}
+    stamp, ms = other['/magnet_states']
     log_time, _, mine, _ = recorded['/magnet_states'][-1]
     assert stamp == log_time
     assert list(ms.position) == list(mine.position) and list(ms.name) == list(mine.name)
-    acc = other['/car_body/accel'][-1][1]
+    acc = other['/car_body/accel'][1]
     assert acc.accel.linear.z == recorded['/car_body/accel'][-1][2].accel.linear.z
-    assert other['/diagnostics'][-1][1].status[0].values[0].key == 'mode'
+    assert other['/diagnostics'][1].status[0].values[0].key == 'mode'
 
 
 def test_a_closed_lockstep_loop_records_every_command_it_applied(peer, tmp_path):

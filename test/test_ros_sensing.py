@@ -41,11 +41,11 @@ def test_truth_and_scene_are_published_and_recorded(peer, tmp_path):
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     summary = summary_of(out)
-    got = _read_rosbags(rec)
+    counts, last = _read_rosbags(rec)
     for topic in ('/truth/magnet_states', '/truth/magnet_feedback', '/scene'):
-        assert got.get(topic), (topic, sorted(got))
-    assert summary['recorded']['/truth/magnet_states'] == len(got['/truth/magnet_states'])
-    assert len(got['/truth/magnet_states']) == len(got['/magnet_states'])
+        assert counts.get(topic) and topic in last, (topic, sorted(counts))
+    assert summary['recorded']['/truth/magnet_states'] == counts['/truth/magnet_states']
+    assert counts['/truth/magnet_states'] == counts['/magnet_states']
     assert Path(rec).stat().st_size > 0
 
 
