@@ -81,10 +81,6 @@ def window_case(scenario: Scenario, settle_spans: float = 2.0, spans: float = 4.
             **tags}
 
 
-#: the operator cache of a study's run holds one span's phases up to this many
-MAX_CACHED_PHASES = 1200
-
-
 def peak_of_case(case: dict) -> dict:
     """
     Run one :func:`window_case` and return its peaks (absolute values, SI units).
@@ -94,7 +90,8 @@ def peak_of_case(case: dict) -> dict:
     ``max_gap_m`` (m), ``currents_clipped`` (entries over the run), ``error`` (None, or the
     message of a :class:`~.stepper.SimulationError` or a
     :class:`~.equilibrium.StaticEquilibriumError`: a case that fails is data, not a crash).
-    The stepper keeps the operators of a whole span (up to :data:`MAX_CACHED_PHASES`).
+    The stepper's operator cache has its default size: where a span's phases do not fit
+    in it, each step's operator is built (at most about twice a cached step).
     """
     from .equilibrium import StaticEquilibriumError
     from .simulation import make_stepper, run
@@ -106,11 +103,7 @@ def peak_of_case(case: dict) -> dict:
     out = {'speed_kmh': V * 3.6, 'max_car_body_accel_m_s2': None, 'max_midspan_disp_m': None,
            'min_gap_m': None, 'max_gap_m': None, 'currents_clipped': None, 'error': None}
     try:
-        stepper = make_stepper(sc)
-        phases = round(L / (V * sc.simulation.dt))
-        if phases < MAX_CACHED_PHASES:
-            stepper.operator_cache_size = max(stepper.operator_cache_size, phases + 1)
-        res = run(sc, stepper=stepper)
+        res = run(sc, stepper=make_stepper(sc))
     except (SimulationError, StaticEquilibriumError) as exc:
         out['error'] = f'{type(exc).__name__}: {exc}'
         return out
