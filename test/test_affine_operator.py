@@ -144,3 +144,23 @@ def test_the_operator_cache_holds_at_most_its_bytes_and_drops_the_oldest():
     c = st.operator_cache_info()
     assert c.size == 300 and 300 < c.limit <= 600
     assert 50e3 < c.entry_bytes < 50e6 / 300, c.entry_bytes
+
+
+@pytest.mark.parametrize('speed, reused', [(50.0, False), (62.5, True)])
+def test_phases_are_kept_only_where_the_cache_holds_a_span(speed, reused):
+    """
+    180 km/h: a span is 500 steps, more than the 456 entries 50 MB hold; 225 km/h: 400.
+
+    Where a span does not fit, no operator is kept (keeping each would push out the one
+    needed next, and cost more than building it for one step); where it fits, the second
+    span reuses the first's.
+    """
+    st = make_stepper(BASE.with_values(**{'simulation.speed': speed}))
+    for _ in range(1000):
+        st.step()
+    c = st.operator_cache_info()
+    assert c.limit == int(st.operator_cache_bytes // c.entry_bytes) < 500
+    if reused:
+        assert c.size == 400 and st.n_operator_reuses == 1000 - 400
+    else:
+        assert c.size <= 2 and st.n_operator_reuses == 0

@@ -142,19 +142,21 @@ class OperatorCache:
 
     def repeats(self, period_m: float, V: float, dt: float) -> bool:
         """
-        Tell whether phases that repeat come back within :attr:`max_entries` entries.
+        Tell whether phases that repeat come back within :attr:`limit` entries.
 
         Phases repeat every ``period_m`` (m, a span) at ``V`` (m/s) and steps of ``dt``
         (s). They come back at a standstill (one phase), or when a period is a whole
-        number of steps (to 1e-6 of a step) and at most that many (at 1 ms and 600
-        entries, from 150 km/h on for 25 m spans). Otherwise no phase comes back (431 km/h:
-        208.8 steps a span) or not before it is pushed out, and keeping them would only
-        push out what is there.
+        number of steps (to 1e-6 of a step) and at most :attr:`limit` (``max_entries``
+        or, once an entry's size is known, what ``max_bytes`` holds: at 1 ms, 456 entries
+        of the Shanghai moving frame, from about 197 km/h on for its 25 m spans). Otherwise no
+        phase comes back (431 km/h: 208.8 steps a span) or not before it is pushed out,
+        and keeping them would only push out what is there (at 180 km/h, 500 phases, every
+        step built its operator and kept it: 1.5 times the cost of building it alone).
         """
         if V == 0.0:
             return True
         steps = period_m / (V * dt)
-        return steps <= self.max_entries and abs(steps - round(steps)) < 1e-6
+        return steps <= self._limit and abs(steps - round(steps)) < 1e-6
 
     def key_of(self, guideway, dt: float):
         """
