@@ -148,7 +148,7 @@ def _start_state(model, initial, f, momentum: bool):
 
 def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0.25,
                       gamma=0.5, record=('midspan', 'under_forces'), initial='rest',
-                      rho_inf=None, scheme='newmark'):  # noqa: D417 (entries on one line)
+                      rho_inf=None, scheme='newmark', record_every=1):  # noqa: D417
     """
     Integrate a guideway under constant moving point forces (module docstring).
 
@@ -162,6 +162,8 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
     beta, gamma : Newmark parameters (used when ``rho_inf`` is None)
     record : names among ``'midspan'``, ``'under_forces'``, and/or a mapping
         ``name -> f(model, u, v, a)`` evaluated after every step (into ``result.extra``)
+    record_every : int, the mapping's callables only at steps ``0, k, 2k, ...`` (their
+        histories hold those steps; the momentum scheme then skips the probe's solve between)
     initial : ``'rest'`` (``u = v = a = 0``), ``'consistent'``, ``'static'`` or a tuple
         ``(u, v, a)``
     rho_inf : None (Newmark ``beta``, ``gamma``) or the generalised-alpha spectral radius at
@@ -181,11 +183,14 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
     offsets = np.atleast_1d(np.asarray(offsets, dtype=float))
     if forces.shape != offsets.shape:
         raise ValueError('forces and offsets must have the same length')
-    n_steps = int(n_steps)
+    n_steps, every = int(n_steps), int(record_every)
+    if every < 1:
+        raise ValueError(f'run_moving_forces: record_every must be >= 1, got {record_every!r}')
     t, s, V, A = motion_history(speed, dt, n_steps, s0)
     if scheme == 'momentum':
-        return _run_momentum(model, forces, offsets, (t, s, V, A), dt, n_steps, record,
-                             initial, 0.9 if rho_inf is None else rho_inf)
+        return _run_momentum(model, forces, offsets, (t, s, V, A), dt, n_steps,
+                             (record, every), initial,
+                             0.9 if rho_inf is None else rho_inf)
     if scheme != 'newmark':
         raise ValueError(f"run_moving_forces: scheme must be 'newmark' or 'momentum', got "
                          f'{scheme!r}')
@@ -202,8 +207,9 @@ def run_moving_forces(model, forces, offsets, speed, dt, n_steps, s0=0.0, beta=0
             res.midspan[k] = model.midspan_displacement(u)
         if res.under_forces is not None:
             res.under_forces[k] = model.deflection_at(u, offsets)
-        for name, fn in probes.items():
-            hist[name].append(fn(model, u, v, a))
+        if k % every == 0:
+            for name, fn in probes.items():
+                hist[name].append(fn(model, u, v, a))
 
     # ---- initial state
     model.set_motion(s[0], V[0], A[0])
@@ -255,6 +261,8 @@ def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, 
     """
     :func:`run_moving_forces` with ``scheme='momentum'`` (its docstring).
 
+    ``record``: ``(record, record_every)`` of that function.
+
     Per step: the motion at ``t_{n+af}`` (``s`` and ``V`` interpolated, as the stepper's
     linear speed gives them), :meth:`remap_momentum_state` of the state at ``t_n``, the
     matrices there, the forces at ``t_{n+1}`` through the rows at ``t_{n+1}``.
@@ -267,11 +275,15 @@ def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, 
     af = coef.alpha_f
     kl, ku, n = model.kl, model.ku, model.n_dof
     model.use_momentum_form(True, af)
+    record, every = record
     names, probes = _record_items(record)
     res, hist = _new_result(names, probes, (t, s, V, A), dt, n_steps, len(forces))
     probe = copy.deepcopy(model)
 
     def rec(k, q, qd, p):
+        due = bool(probes) and k % every == 0
+        if not due and res.midspan is None and res.under_forces is None:
+            return  # nothing recorded at this step: no remap, no solve
         probe.set_motion(s[k], V[k], A[k])
         qq, pp = q.copy(), p.copy()
         if k > 0:   # the state at t_k in the layout of the step's t_{k-1+af}
@@ -279,7 +291,7 @@ def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, 
             z = np.zeros(n)
             probe.remap_momentum_state(qq, z, pp, z.copy(), z.copy(), s[k], V[k])
         vv = None
-        if probes:  # the velocity of the canonical state: M q' = p + V G q
+        if due:  # the velocity of the canonical state: M q' = p + V G q
             vv = scipy.linalg.solve_banded(
                 (kl, ku), probe.banded_matrices()[0],
                 pp + V[k] * banded_matvec(probe.gyro_matrix(), kl, ku, qq))
@@ -287,7 +299,7 @@ def _run_momentum(model, forces, offsets, motion, dt, n_steps, record, initial, 
             res.midspan[k] = probe.midspan_displacement(qq)
         if res.under_forces is not None:
             res.under_forces[k] = probe.deflection_at(qq, offsets)
-        for name, fn in probes.items():
+        for name, fn in probes.items() if due else ():
             hist[name].append(fn(probe, qq, vv, None))
 
     mv = lambda B, x: banded_matvec(B, kl, ku, x)   # noqa: E731

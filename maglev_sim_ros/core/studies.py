@@ -172,12 +172,9 @@ def free_vibration_energy(element_length: float, speed: float = 150.0,
                                   - banded_matvec(K, g.kl, g.ku, u))
     E0 = g.energy(u, v)[0]
     n_steps = int(round(duration / dt))
-    calls = [0]
 
     def energy(m, uu, vv, aa):
-        k = calls[0]
-        calls[0] += 1
-        return m.energy(uu, vv)[0] if k % record_every == 0 else np.nan
+        return m.energy(uu, vv)[0]
 
     options = {'newmark': {}, 'alpha': {'rho_inf': rho_inf},
                'momentum': {'scheme': 'momentum', 'rho_inf': rho_inf}}
@@ -185,10 +182,10 @@ def free_vibration_energy(element_length: float, speed: float = 150.0,
         raise ValueError(f'free_vibration_energy: scheme must be one of '
                          f"{', '.join(options)}, got {scheme!r}")
     r = run_moving_forces(g, [0.0], [0.0], speed, dt, n_steps, s0=s0, initial=(u, v, a),
-                          record={'E': energy}, **options[scheme])
+                          record={'E': energy}, record_every=record_every, **options[scheme])
     E = np.asarray(r.extra['E'], dtype=float)
     keep = np.arange(0, n_steps + 1, record_every)
-    return keep * dt, E[keep] / E0
+    return keep * dt, E / E0
 
 
 def energy_study(quick: bool = False, dt: float = 5.0e-4, rho_inf: float = 0.9) -> tuple:
