@@ -162,20 +162,9 @@ def test_remap_keeps_field_and_material_velocity(k_c):
     assert np.abs(uT1 - uT0).max() < 1e-6 * np.abs(uT0).max()
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize('element_length', [0.5, 0.25])
-def test_hinged_span_free_vibration_keeps_physical_energy(element_length):
-    """
-    A hinged span vibrating freely in the moving mesh keeps its physical energy.
-
-    Hinged span vibrating freely (undamped) while it travels through the moving mesh at 150
-    m/s for 2 s, with the moving frame's momentum scheme (rho_inf = 0.9, dt = 0.5 ms):
-    physical energy (material-velocity kinetic + strain + bearings) within 1 % (the issue's
-    targets: 4 % at 0.5 m, 1 % at 0.25 m; measured 0.08 % and 0.24 %).
-    """
-    t, E = free_vibration_energy(element_length, duration=2.0, dt=5.0e-4, record_every=10)
-    assert t[-1] == pytest.approx(2.0)
-    assert np.abs(E - 1.0).max() < 0.01, np.abs(E - 1).max()
+# The hinged span's free vibration over 2 s at 0.5 m and 0.25 m elements within 1 % of its
+# energy (the verification case): test_study_cli.test_energy_keeps_physical_energy_over_2_s,
+# whose ``study energy`` runs exactly these free_vibration_energy calls.
 
 
 def test_newmark_form_gains_energy_without_damping():

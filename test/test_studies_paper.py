@@ -1,9 +1,13 @@
 """
 The paper's studies (Figs. 7-12) from the ``study`` command line, and the sweep engine.
 
-Each subcommand runs with ``--quick`` in a real process; the JSON it writes is read back
-and the physics it shows is checked. The sweep engine's runners (serial, local processes,
-a Dask ``LocalCluster``) must give bit-identical results.
+One ``study paper --quick --jobs 2`` run in a real process (the session fixture
+``paper_quick`` of ``conftest.py``) writes every study's JSON; each figure's test reads its
+study's JSON back and checks the physics it shows, the report test the ``REPORT.md`` of that
+run. ``cmd_paper`` runs each study through the function its own subcommand runs; a study
+subcommand on its own (``coupling`` with ``--set``) runs here too, and every subcommand's
+options are parsed in ``test_study_cli.py``. The sweep engine's runners (serial, local
+processes, a Dask ``LocalCluster``) must give bit-identical results.
 """
 
 import json
@@ -29,6 +33,13 @@ def read(out, name):
     return doc
 
 
+def paper(out, name):
+    """Return the JSON ``name`` of the ``paper_quick`` run, checked as :func:`read` does."""
+    doc = read(str(out), name)
+    assert doc['parameters']['quick'] is True
+    return doc
+
+
 def run_quick(tmp_path, name, *extra):
     proc = study(name, '--out', str(tmp_path), '--quick', '--jobs', '2', *extra)
     assert proc.returncode == 0, proc.stderr
@@ -37,7 +48,7 @@ def run_quick(tmp_path, name, *extra):
 
 
 # ---------------------------------------------------------------------------- the figures
-def test_verify_tongji(tmp_path):
+def test_verify_tongji(paper_quick):
     """
     Fig. 7.
 
@@ -45,7 +56,7 @@ def test_verify_tongji(tmp_path):
     moving frame and land-fixed agree, peaks and the whole history (the moving frame's time
     integration is stable without stiffness-proportional damping).
     """
-    doc = run_quick(tmp_path, 'verify')
+    doc = paper(paper_quick, 'verify')
     res = doc['results']
     assert doc['parameters']['scenario']['name'] == 'tongji_test_line'
     assert doc['parameters']['dt_s'] == 0.036
@@ -59,14 +70,14 @@ def test_verify_tongji(tmp_path):
                         'peak_fem_m', 'rel_err'}
 
 
-def test_speed_sweep_peaks_near_vc1_with_refinement(tmp_path):
+def test_speed_sweep_peaks_near_vc1_with_refinement(paper_quick):
     """
     Fig. 8.
 
     The peak lies within 5 km/h of V_c1 = omega_t1 L / 2 pi = 127 km/h, found by refining a 50 km/h
     grid (which does not contain 127); a minimum above it.
     """
-    res = run_quick(tmp_path, 'speed-sweep')['results']
+    res = paper(paper_quick, 'speed-sweep')['results']
     assert res['critical_speed_kmh'] == pytest.approx(126.8, abs=0.2)
     assert abs(res['peak_speed_kmh'] - res['critical_speed_kmh']) <= 5.0
     assert res['peak_speed_kmh'] not in (100.0, 150.0)  # the refinement found it
@@ -76,14 +87,14 @@ def test_speed_sweep_peaks_near_vc1_with_refinement(tmp_path):
     assert res['speed_kmh'] == sorted(res['speed_kmh'])
 
 
-def test_suspension_s_curves(tmp_path):
+def test_suspension_s_curves(paper_quick):
     """
     Fig. 9.
 
     S-shaped, rising with stiffness: flat at 1e2-1e4 N/m near 0.01 m/s², the secondary suspension's
     upper level several times the primary's.
     """
-    res = run_quick(tmp_path, 'suspension')['results']
+    res = paper(paper_quick, 'suspension')['results']
     for name in ('k_p', 'k_s'):
         acc = res[f'max_accel_vs_{name}_m_s2']
         assert acc[0] == pytest.approx(0.01, rel=0.2) and acc[-1] > 2.5 * acc[0]
@@ -92,14 +103,14 @@ def test_suspension_s_curves(tmp_path):
     assert res['max_accel_vs_k_s_m_s2'][-1] > 4 * res['max_accel_vs_k_p_m_s2'][-1]
 
 
-def test_coupling_curve_falls_with_k_c(tmp_path):
+def test_coupling_curve_falls_with_k_c(paper_quick):
     """
     Fig. 10.
 
     Acceleration and mid-span displacement fall as k_c grows; about 24 % and 50 % lower for k_c >=
     1e11 than at 1e7 (paper: about 30 % and 50 %).
     """
-    res = run_quick(tmp_path, 'coupling')['results']
+    res = paper(paper_quick, 'coupling')['results']
     acc, mid = res['max_car_body_accel_m_s2'], res['max_midspan_disp_m']
     assert all(b <= a * 1.001 for a, b in zip(acc, acc[1:]))
     assert all(b <= a * 1.001 for a, b in zip(mid, mid[1:]))
@@ -107,14 +118,14 @@ def test_coupling_curve_falls_with_k_c(tmp_path):
     assert 0.40 < res['reduction_midspan'] < 0.60
 
 
-def test_wavelength_resonance_moves_with_speed(tmp_path):
+def test_wavelength_resonance_moves_with_speed(paper_quick):
     """
     Fig. 11.
 
     The resonant wavelength is 2 pi V / omega_t1 (within 2 m) at each speed, so it moves with
     speed; there the peak is about twice the smooth guideway's.
     """
-    res = run_quick(tmp_path, 'wavelength')['results']
+    res = paper(paper_quick, 'wavelength')['results']
     omega = res['omega_t1_rad_s']
     found = {}
     for v in res['speeds_kmh']:
@@ -126,14 +137,14 @@ def test_wavelength_resonance_moves_with_speed(tmp_path):
     assert found[400.0] / found[300.0] == pytest.approx(400 / 300, rel=0.05)
 
 
-def test_amplitude_linear(tmp_path):
+def test_amplitude_linear(paper_quick):
     """
     Fig. 12: the peak acceleration is linear in A_z within 2 %.
 
     lambda_z = 50 m gives the largest and the steepest line; where it crosses 0.6 m/s² is
     reported.
     """
-    res = run_quick(tmp_path, 'amplitude')['results']
+    res = paper(paper_quick, 'amplitude')['results']
     slopes = {}
     for lam in res['wavelengths_m']:
         e = res[f'{lam:g}']
@@ -148,19 +159,26 @@ def test_amplitude_linear(tmp_path):
         (0.6 - e50['intercept_m_s2']) / e50['slope_m_s2_per_m'])
 
 
-def test_paper_quick_writes_the_report(tmp_path):
-    proc = study('paper', '--out', str(tmp_path), '--quick', timeout=900)
-    assert proc.returncode == 0, proc.stderr
-    for name in ('eigen', 'moving-force', 'compare', 'verify', 'speed-sweep', 'suspension',
-                 'coupling', 'wavelength', 'amplitude', 'window'):
-        read(str(tmp_path), name)
-    text = (tmp_path / 'REPORT.md').read_text()
+def test_paper_quick_writes_the_report(paper_quick):
+    """
+    ``study paper --quick``: every study's JSON and plot, then ``REPORT.md`` with each finding.
+
+    The run of the ``paper_quick`` fixture (exit 0, nothing on standard error).
+    """
+    names = ('eigen', 'moving-force', 'compare', 'verify', 'speed-sweep', 'suspension',
+             'coupling', 'wavelength', 'amplitude', 'window')
+    for name in names:
+        read(str(paper_quick), name)
+    text = (paper_quick / 'REPORT.md').read_text()
     for finding in ('omega_t1', 'V_c1', 'Fig. 8: minimum', '0.6 m/s² away', 'Fig. 9a',
                     'Fig. 9b', 'Fig. 10a', 'Fig. 10b', 'resonant wavelength at 300',
                     'against the smooth guideway', 'linear in A_z', 'A_z < 2 mm', 'Tongji'):
         assert finding in text, finding
     assert text.count('![') == 10
-    meta = json.loads((tmp_path / 'paper.json').read_text())['results']
+    doc = json.loads((paper_quick / 'paper.json').read_text())
+    assert doc['parameters']['runner'] == {'runner': 'processes', 'jobs': 2}
+    meta = doc['results']
+    assert set(meta['walls_s']) == set(names)
     # the wall time is reported (a figure for the README), not held to a bound: speed is
     # measured by benchmarks, and this machine's load varies four-fold
     assert meta['total_s'] > 0 and len(meta['load_average']) == 2
@@ -180,17 +198,29 @@ def test_bad_set_exits_2_with_one_line(tmp_path, setting, words):
     assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_set_changes_the_scenario(tmp_path):
+def test_set_changes_the_scenario(tmp_path, paper_quick):
     """
     --set reaches the scenario every case starts from and is recorded with it.
 
-    Here the coupling study's speed.
+    The coupling study as its own subcommand, at 500 km/h with dt = 2 ms (the quick speed
+    sweep's step, which the moving frame takes up to 540 km/h): a run a third as long as at
+    300 km/h and 1 ms. Every case ran, and each peak differs from that of the 300 km/h run of
+    ``paper_quick``.
     """
-    doc = run_quick(tmp_path, 'coupling', '--set', 'simulation.speed=55.5',
-                    '--set', 'irregularity.run_in=10')
-    assert doc['parameters']['scenario']['simulation']['speed'] == 55.5
-    assert doc['parameters']['set'] == {'simulation.speed': 55.5, 'irregularity.run_in': 10}
-    assert doc['parameters']['speed_kmh'] == pytest.approx(199.8)
+    doc = run_quick(tmp_path, 'coupling', '--set', 'simulation.speed=138.9',
+                    '--set', 'simulation.dt=0.002', '--set', 'irregularity.run_in=10')
+    p = doc['parameters']
+    assert (p['scenario']['simulation']['speed'], p['scenario']['simulation']['dt']) == (
+        138.9, 0.002)
+    assert p['set'] == {'simulation.speed': 138.9, 'simulation.dt': 0.002,
+                        'irregularity.run_in': 10}
+    assert p['speed_kmh'] == pytest.approx(500.04)
+    res = doc['results']
+    ref = paper(paper_quick, 'coupling')['results']
+    assert res['k_c_N_m_rad'] == ref['k_c_N_m_rad']
+    assert all(e is None for e in res['errors'])
+    for name in ('max_car_body_accel_m_s2', 'max_midspan_disp_m'):
+        assert all(a != b for a, b in zip(res[name], ref[name]))
 
 
 # ---------------------------------------------------------------------------- sweep engine
