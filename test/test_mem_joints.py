@@ -167,6 +167,20 @@ def test_remap_keeps_field_and_material_velocity(k_c):
 # whose ``study energy`` runs exactly these free_vibration_energy calls.
 
 
+def test_energy_sampled_every_k_steps_is_the_every_step_history_thinned():
+    """
+    ``record_every``: a probe's values at steps 0, k, 2k, ... are a run's probed every step.
+
+    Bit for bit; the momentum scheme skips the probe's remap and solve between; 0 is refused.
+    """
+    t1, E1 = free_vibration_energy(0.5, duration=0.02, dt=5.0e-4)
+    t5, E5 = free_vibration_energy(0.5, duration=0.02, dt=5.0e-4, record_every=5)
+    assert len(E5) == 9 and np.abs(E1 - 1.0).max() > 1e-9  # a history that changes
+    assert np.array_equal(t5, t1[::5]) and np.array_equal(E5, E1[::5])
+    with pytest.raises(ValueError, match='record_every must be >= 1'):
+        free_vibration_energy(0.5, duration=0.02, dt=5.0e-4, record_every=0)
+
+
 def test_newmark_form_gains_energy_without_damping():
     """
     The diagnosis, pinned (docs/mem.md section 6).
