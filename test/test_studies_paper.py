@@ -245,10 +245,19 @@ def test_dask_and_processes_bit_identical_to_serial():
     assert all(r['error'] is None for r in serial)
     assert len({r['max_car_body_accel_m_s2'] for r in serial}) == len(cases)
     pool = run_cases(paper_studies.peak_of_case, cases, Runner(jobs=2))
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        dask = run_cases(paper_studies.peak_of_case, cases,
-                         Runner(scheduler=cluster.scheduler_address))
+    env = dict(os.environ)
+    try:
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster:
+            dask = run_cases(paper_studies.peak_of_case, cases,
+                             Runner(scheduler=cluster.scheduler_address))
+    finally:
+        # LocalCluster puts its workers' environment into this process's and leaves it there
+        # (MALLOC_TRIM_THRESHOLD_=65536, *_NUM_THREADS=1): every process the suite started
+        # afterwards inherited it, and glibc's 64 KiB trim threshold made `study energy`
+        # 1.6 times slower (system time 0.2 -> 2.7 s of 5 s, paired runs).
+        os.environ.clear()
+        os.environ.update(env)
     assert pool == serial  # dicts of floats: == is bit-for-bit equality
     assert dask == serial
 
