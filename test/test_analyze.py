@@ -199,7 +199,7 @@ SIM = BIN / 'sim'
 #: what the node prints that the recording does not hold (realtime's lateness statistics)
 NOT_RECORDED = {'p99_lateness_ms', 'drift_ms', 'recording_writer_cpu_s'}
 #: carried by the diagnostics with 6 significant digits
-SIX_DIGITS = {'max_lateness_ms', 'max_command_wait_ms'}
+SIX_DIGITS = {'max_lateness_ms', 'max_command_wait_ms', 'kernel_load_s'}
 
 
 def record_sim(path, **params):

@@ -313,7 +313,8 @@ def diagnostics_values(node, real_time_factor: float) -> dict:
         mode=st.mode, controller=st.controller, sim_time=node.stepper.t,
         steps=node.stepper.n_steps, real_time_factor=real_time_factor,
         max_lateness_ms=node.pacing.max_lateness * 1e3,
-        max_command_wait_ms=node.lockstep.max_wait * 1e3, speed=node.stepper.V,
+        max_command_wait_ms=node.lockstep.max_wait * 1e3,
+        kernel_load_s=node.pacing.kernel_load_s, speed=node.stepper.V,
         target_speed=node.ramp.target, paused=ctl.paused, fault=ctl.fault,
         recording=node.recording.status, record=st.record)
 

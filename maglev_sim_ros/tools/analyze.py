@@ -49,7 +49,8 @@ summary.json
     - ``wall_s``, ``real_time_factor`` (= ``sim_time_s / wall_s``), ``steps_per_s``: from
       the diagnostics' ``wall_s`` (the node publishes its loop's wall time in every
       diagnostics message and once more when the loop ends); 6 significant digits, as the
-      diagnostics carry them;
+      diagnostics carry them; ``kernel_load_s`` (the kernels' loading before the loop)
+      from the last diagnostics message, 6 significant digits;
     - ``mode``, ``controller``, ``fault``, ``max_lateness_ms``, ``max_command_wait_ms``,
       every counter (``commands_received`` ... ``resets``), ``record`` (the file as the
       node was given it) and ``recording`` (its status): from the last diagnostics message
@@ -306,6 +307,7 @@ class Run:
         out['sim_time_s'] = steps * dt
         wall = _float(last.get('wall_s'))
         out['wall_s'] = wall
+        out['kernel_load_s'] = _float(last.get('kernel_load_s'))
         out['real_time_factor'] = out['sim_time_s'] / wall if wall > 0 else 0.0
         out['steps_per_s'] = steps / wall if wall else 0.0
         acc = np.abs(s['acc_z']) if 'acc_z' in s else np.zeros(0)
