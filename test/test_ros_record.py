@@ -132,10 +132,10 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
                 RELIABLE if t == '/diagnostics' else qos_profile_sensor_data, raw=True)
     cmd_pub = peer.node.create_publisher(Float64MultiArray, 'commands', COMMAND_BEST_EFFORT)
     speed_pub = peer.node.create_publisher(Float64, 'speed_command', RELIABLE)
-    # 10 s of sim time, 1-2 s of wall time after the kernels load: long enough for
-    # discovery (the subscriptions exist before the node starts)
-    # (the state topics at 200 Hz, /clock every step: a third of the messages to decode)
-    p = peer.sim(mode='fast', duration=10.0, publish_rate=200.0, diagnostics_period=0.1,
+    # 30 s of sim time, 2-4 s of wall time: long enough for discovery (10 s, 1.5 s of wall
+    # time, was not, once in CI); the state topics at 100 Hz and /clock every step, 45 000
+    # messages to decode instead of 120 000 with every topic every step
+    p = peer.sim(mode='fast', duration=30.0, publish_rate=100.0, diagnostics_period=0.1,
                  record=str(path))
     hashes = {}
     k = 0
@@ -158,7 +158,7 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
     expected = dict(s['published'], **{'/commands': s['commands_received'],
                                        '/speed_command': s['speed_commands_received']})
     assert s['recorded'] == expected
-    assert s['published']['/magnet_states'] == s['steps'] // 5 + 1  # the initial state too
+    assert s['published']['/magnet_states'] == s['steps'] // 10 + 1  # the initial state too
     assert s['published']['/clock'] == s['steps'] + 1
     assert s['commands_ignored'] == s['commands_received']  # the built-in law runs
 
@@ -188,7 +188,7 @@ def test_a_fast_run_round_trips_through_two_readers(peer, tmp_path):
     # received messages are stamped with the sim time at which they were taken
     for topic in ('/commands', '/speed_command'):
         for log_time, _, _, _ in recorded.get(topic, []):
-            assert log_time % 1_000_000 == 0 and 0 <= log_time <= 10_000_000_000
+            assert log_time % 1_000_000 == 0 and 0 <= log_time <= 30_000_000_000
     # diagnostics say what the recording does
     last_diag = m.diagnostics_values(deserialize_message(got['/diagnostics'][-1],
                                                          DiagnosticArray))
