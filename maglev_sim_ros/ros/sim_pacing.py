@@ -54,7 +54,11 @@ class Pacing:
         in the summary), not in the first steps: a realtime run's first deadlines, a fast
         run's wall time. Then lockstep waits for a controller, realtime warms the core up.
         """
-        self.kernel_load_s = load_kernels(self.node.stepper)
+        try:
+            self.kernel_load_s = load_kernels(self.node.stepper)
+        except Exception as exc:  # the step fails again in the run, under the fault policy
+            self.node.stepper.reset()
+            self.node.get_logger().warning(f'loading the kernels before the run: {exc}')
         if mode == 'lockstep':
             self._wait_for_peers()
         elif mode == 'realtime':
