@@ -14,7 +14,7 @@ import os
 import subprocess
 import sys
 
-from maglev_sim_ros.core import compiled
+from maglev_sim_ros.core import compiled, twisted_band
 from maglev_sim_ros.core.guideway_base import BandParts
 from maglev_sim_ros.core.params import load_scenario
 from maglev_sim_ros.core.simulation import make_guideway, start_position
@@ -301,17 +301,24 @@ def test_the_kernel_solves_with_unpivoted_factors_only_where_they_are_accurate()
         for _ in range(120):
             st.step()
         gw = st.guideway
-        factors = [(e.op.lu, e.op.piv) for e in st.operator_cache.values()]
+        factors = [(e.op.lu, e.op.piv, int(e.op.twist[0]))
+                   for e in st.operator_cache.values()]
         assert len(factors) >= 50  # a span's phases
         pivoted = 0
-        for lu, piv in factors:
+        for lu, piv, twist in factors:
             if len(piv) > 0:
                 pivoted += 1
                 assert lu.shape[0] == 2 * gw.kl + gw.ku + 1
                 continue
             assert lu.shape[0] == gw.kl + gw.ku + 1
+            if twist >= 0:  # factored from both ends (the compiled builder: Shanghai)
+                assert name == 'shanghai'
+                # from above as the one-way factors; from below the joints' rows
+                assert np.abs(lu[gw.ku + 1:, :twist]).max() <= 3.5
+                assert twisted_band.largest_multiplier(lu, twist) <= 16.0
+                continue
             multipliers = np.abs(lu[gw.ku + 1:]).max()  # L below the diagonal
-            assert multipliers <= (3.5 if name == 'shanghai' else compiled.MAX_MULTIPLIER)
+            assert multipliers <= compiled.MAX_MULTIPLIER
         if name == 'shanghai':
             assert pivoted == 0
         else:

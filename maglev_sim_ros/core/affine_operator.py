@@ -25,9 +25,10 @@ degree two in the speed ``V`` at ``t_{n+af}`` (the momentum form has no ``-A G``
   :func:`~.mem_layout.frame_rows` in compiled code (:func:`_frame_rows`).
 
 Then, in the same compiled call (:func:`_build`): ``S`` assembled from its template and
-corrections, factored without pivoting (:func:`.band_kernels.band_lu_factor`) and
-``Fg = N^T S^-1 N`` from eight solves, each starting at its column's first row. A
-factorisation whose multipliers exceed :data:`.band_kernels.MAX_MULTIPLIER` gives None:
+corrections, factored without pivoting from both ends, meeting in the middle of the
+magnets' rows (:mod:`.twisted_band`), and ``Fg = N^T S^-1 N`` from eight solves between
+those rows and the meeting point (180 rows of 1005 in the Shanghai mesh). A
+factorisation whose multipliers exceed :data:`.twisted_band.MAX_MULTIPLIER` gives None:
 the caller then takes LAPACK's path (:class:`.operators.OperatorBuilder`).
 ``test_affine_operator.py`` holds the two paths equal over a braking run.
 """
@@ -39,9 +40,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import compiled
+from . import compiled, twisted_band
 from .backend_numba import KernelEntry
-from .band_kernels import band_lu_factor, jit, MAX_MULTIPLIER
+from .band_kernels import jit
 from .mem_patch import joint_blocks, PatchTable
 
 #: bearings stiffer than this times an element's bending stiffness ``EI / h^3`` are a
@@ -211,116 +212,6 @@ def _assemble(ts, runs, crows, ccols, cs, kl, ku, lu):
 
 
 @jit
-def _factor_44(lu):
-    """
-    Factor as :func:`.band_kernels.band_lu_factor` does, for ``kl = ku = 4``.
-
-    The same operations in the same order with the loops' bounds fixed (three times faster
-    here); the general function for the last four columns. Returns the largest multiplier
-    (-1: a zero or non-finite pivot).
-    """
-    n = lu.shape[1]
-    big = 0.0
-    for j in range(n - 4):
-        p = lu[4, j]
-        if p == 0.0 or not math.isfinite(p):
-            return -1.0
-        for i in range(1, 5):
-            m = lu[4 + i, j] / p
-            lu[4 + i, j] = m
-            big = max(big, abs(m))
-            for c in range(1, 5):
-                lu[4 + i - c, j + c] -= m * lu[4 - c, j + c]
-        lu[4, j] = 1.0 / p
-    tail = band_lu_factor(lu[:, n - 4:], 4, 4)
-    return -1.0 if tail < 0.0 else max(big, tail)
-
-
-@jit
-def _solve_pair(lu, b, e, first):
-    """
-    Solve two right-hand sides ``b``, ``e`` in place with unpivoted factors.
-
-    ``kl = ku = 4``: the operations of :func:`.band_kernels.band_lu_solve` per column in
-    the same order, the two interleaved (two independent chains of dependences), both zero
-    above row ``first``; the backward pass stops at row ``first`` (rows above it are not
-    valid afterwards).
-    """
-    n = b.shape[0]
-    first = min(first, n - 4)
-    w0, w1, w2, w3 = b[first], b[first + 1], b[first + 2], b[first + 3]
-    v0, v1, v2, v3 = e[first], e[first + 1], e[first + 2], e[first + 3]
-    for j in range(first, n - 4):
-        l5, l6, l7, l8 = lu[5, j], lu[6, j], lu[7, j], lu[8, j]
-        b[j], e[j] = w0, v0
-        bj, ej = w0, v0
-        w0, v0 = w1 - l5 * bj, v1 - l5 * ej
-        w1, v1 = w2 - l6 * bj, v2 - l6 * ej
-        w2, v2 = w3 - l7 * bj, v3 - l7 * ej
-        w3, v3 = b[j + 4] - l8 * bj, e[j + 4] - l8 * ej
-    b[n - 4], b[n - 3], b[n - 2], b[n - 1] = w0, w1, w2, w3
-    e[n - 4], e[n - 3], e[n - 2], e[n - 1] = v0, v1, v2, v3
-    for j in range(n - 4, n - 1):
-        bj, ej = b[j], e[j]
-        for i in range(1, n - j):
-            b[j + i] -= lu[4 + i, j] * bj
-            e[j + i] -= lu[4 + i, j] * ej
-    stop = max(first, 4)
-    w0, w1, w2, w3 = b[n - 1], b[n - 2], b[n - 3], b[n - 4]
-    v0, v1, v2, v3 = e[n - 1], e[n - 2], e[n - 3], e[n - 4]
-    for j in range(n - 1, stop - 1, -1):
-        d, u3, u2, u1, u0 = lu[4, j], lu[3, j], lu[2, j], lu[1, j], lu[0, j]
-        bj, ej = w0 * d, v0 * d
-        b[j], e[j] = bj, ej
-        w0, v0 = w1 - u3 * bj, v1 - u3 * ej
-        w1, v1 = w2 - u2 * bj, v2 - u2 * ej
-        w2, v2 = w3 - u1 * bj, v3 - u1 * ej
-        w3, v3 = b[j - 4] - u0 * bj, e[j - 4] - u0 * ej
-    if stop > 4:
-        return
-    b[3], b[2], b[1], b[0] = w0, w1, w2, w3
-    e[3], e[2], e[1], e[0] = v0, v1, v2, v3
-    for j in range(3, -1, -1):
-        b[j] *= lu[4, j]
-        e[j] *= lu[4, j]
-        bj, ej = b[j], e[j]
-        for i in range(0, j):
-            b[i] -= lu[4 + i - j, j] * bj
-            e[i] -= lu[4 + i - j, j] * ej
-
-
-@jit
-def _compliance(lu, idx, vals, cols, Fg):
-    """
-    ``Fg = N^T S^-1 N`` (m/N) from the factors of ``S`` (unpivoted, ``kl = ku = 4``).
-
-    The eight columns of ``N`` solved in pairs from their first row on (above it they are
-    zero, and ``Fg`` reads no row above it); ``cols`` is scratch (8 x ``n``).
-    """
-    nm, n = idx.shape[0], cols.shape[1]
-    first = n
-    for k in range(nm):
-        for p in range(idx.shape[1]):
-            if vals[k, p] != 0.0:
-                first = min(first, idx[k, p])
-    for j in range(nm):
-        c = cols[j]
-        c[first:] = 0.0
-        for p in range(idx.shape[1]):
-            if vals[j, p] != 0.0:
-                c[idx[j, p]] = vals[j, p]
-    for j in range(0, nm, 2):
-        _solve_pair(lu, cols[j], cols[j + 1], first)
-    for k in range(nm):
-        for j in range(nm):
-            s = 0.0
-            for p in range(idx.shape[1]):
-                if vals[k, p] != 0.0:
-                    s += vals[k, p] * cols[j, idx[k, p]]
-            Fg[k, j] = s
-
-
-@jit
 def _build(tcoef, bcoef, zz, V, src, crows, ccols, extra, runs, where, scratch, out,
            do_kernel):
     """
@@ -330,13 +221,20 @@ def _build(tcoef, bcoef, zz, V, src, crows, ccols, extra, runs, where, scratch, 
     the rows' points and layout, the joints' place and the speed at the step's end;
     ``scratch = (cols, ts, ridx, rpsi)``; ``out`` (:class:`Buffers`): the templates (if
     ``do_kernel``), the corrections' values (joints', then the ``extra`` bearings'; 5
-    rows, the kernel's four and ``S``), ``S`` factored, ``Fg`` and the rows. Returns the
-    factorisation's growth (-1: a zero pivot).
+    rows, the kernel's four and ``S``), ``S`` factored from both ends with the twist in
+    the middle of the magnets' rows (:mod:`.twisted_band`), the twist, ``Fg`` and the
+    rows. Returns the factorisation's growth (-1: a zero pivot).
     """
-    tpl, cvals, lu, Fg, idx, vals, riu, rvu, mid_idx, mid_vals = out
+    tpl, cvals, lu, twist, Fg, idx, vals, riu, rvu, mid_idx, mid_vals = out
     offsets, x_mid, geo, el, jn, r_idx, node_x, end_motion = where
     xi1, V1 = end_motion[0], end_motion[1]
     cols, ts, ridx, rpsi = scratch
+    _frame_rows(offsets, 0, geo, el, jn, r_idx, node_x, xi1, idx, vals)
+    _frame_rows(offsets, 1, geo, el, jn, r_idx, node_x, xi1, ridx, rpsi)
+    for k in range(offsets.shape[0]):
+        riu[k, 0] = ridx[k, 4]
+        rvu[k, 0] = -V1 * rpsi[k, 4]
+    _frame_rows(x_mid, 0, geo, el, jn, r_idx, node_x, xi1, mid_idx, mid_vals)
     _templates(tcoef, V, tpl[0], tpl[1], ts, do_kernel)
     nj = src.shape[0]
     _block_values(bcoef, zz, V, src, cvals)
@@ -344,16 +242,13 @@ def _build(tcoef, bcoef, zz, V, src, crows, ccols, extra, runs, where, scratch, 
         for b in range(5):
             cvals[b, nj + e] = extra[b, e]
     _assemble(ts, runs, crows, ccols, cvals[4], 4, 4, lu)
-    growth = _factor_44(lu)
-    if growth < 0.0 or growth > MAX_MULTIPLIER:
+    first, last = twisted_band.rows_of(idx, vals)
+    p = twisted_band.choose_twist(lu.shape[1], first, last)
+    twist[0] = p
+    growth = twisted_band.factor(lu, p)
+    if growth < 0.0 or growth > twisted_band.MAX_MULTIPLIER:
         return growth
-    _frame_rows(offsets, 0, geo, el, jn, r_idx, node_x, xi1, idx, vals)
-    _frame_rows(offsets, 1, geo, el, jn, r_idx, node_x, xi1, ridx, rpsi)
-    for k in range(offsets.shape[0]):
-        riu[k, 0] = ridx[k, 4]
-        rvu[k, 0] = -V1 * rpsi[k, 4]
-    _frame_rows(x_mid, 0, geo, el, jn, r_idx, node_x, xi1, mid_idx, mid_vals)
-    _compliance(lu, idx, vals, cols, Fg)
+    twisted_band.compliance(lu, p, idx, vals, cols, Fg)
     return growth
 
 
@@ -362,13 +257,14 @@ class Buffers(NamedTuple):
     What one operator record holds that :func:`_build` writes.
 
     The kernel's ``TC``, ``TK`` templates (2, rows, columns), the corrections' values (5,
-    e), the factors (Fortran order), ``Fg``, the rows under the magnets, their rate part
-    (n_magnets x 1) and the mid-span row (1 x 5).
+    e), the factors (Fortran order), their twist (1), ``Fg``, the rows under the magnets,
+    their rate part (n_magnets x 1) and the mid-span row (1 x 5).
     """
 
     tpl: np.ndarray
     cvals: np.ndarray
     lu: np.ndarray
+    twist: np.ndarray
     Fg: np.ndarray
     idx: np.ndarray
     vals: np.ndarray
@@ -382,10 +278,10 @@ class Buffers(NamedTuple):
         """Fresh buffers (``tpl``: the templates' array, shared or new)."""
         i64 = np.int64
         return cls(tpl, np.empty((5, n_corrections)), np.empty((band_rows, n), order='F'),
-                   np.empty((n_magnets, n_magnets)), np.empty((n_magnets, 5), dtype=i64),
-                   np.empty((n_magnets, 5)), np.empty((n_magnets, 1), dtype=i64),
-                   np.empty((n_magnets, 1)), np.empty((1, 5), dtype=i64),
-                   np.empty((1, 5)))
+                   np.zeros(1, dtype=i64), np.empty((n_magnets, n_magnets)),
+                   np.empty((n_magnets, 5), dtype=i64), np.empty((n_magnets, 5)),
+                   np.empty((n_magnets, 1), dtype=i64), np.empty((n_magnets, 1)),
+                   np.empty((1, 5), dtype=i64), np.empty((1, 5)))
 
 
 class AffineOperator:
@@ -531,7 +427,7 @@ class AffineOperator:
         zz = (kin.xi - self.table.pieces[side][0]) / 0.25
         growth = _build(self.tcoef, self._bcoef[side], zz, V, src, crows, ccols, extra,
                         layout.tpl_runs, where, self._work, bufs[1], do_kernel)
-        if not 0.0 <= growth <= MAX_MULTIPLIER:
+        if not 0.0 <= growth <= twisted_band.MAX_MULTIPLIER:
             self.n_declined += 1
             return None
         self.n_built += 1
@@ -543,7 +439,7 @@ class AffineOperator:
         b = bufs[0]
         out = KernelEntry(compiled.KernelOperator(
             self.tM, b.tpl[0], b.tpl[1], self.tG, layout.tpl_runs, crows, ccols,
-            b.cvals[:4], self.kl, self.ku, b.lu, self._piv, b.Fg, b.idx, b.vals, b.idx,
+            b.cvals[:4], self.kl, self.ku, b.lu, self._piv, b.twist, b.Fg, b.idx, b.vals, b.idx,
             b.vals, b.riu, b.rvu, b.mid_idx[0], b.mid_vals[0]), True)
         if reuse:  # the same arrays next time: the same record
             self._scratch_entries[layout.n0] = (b, out)

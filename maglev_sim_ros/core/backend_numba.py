@@ -57,6 +57,7 @@ class CompiledBackend:
         self._mid = np.zeros(1)
         self._no_mid = (np.zeros(0, dtype=np.int64), np.zeros(0))
         self._no_pivots = np.zeros(0, dtype=np.int32)
+        self._no_twist = np.full(1, -1, dtype=np.int64)  # factors from the top only
         self._const_factors = None  # the factors of constant matrices, once known
         self._momentum_templates = None  # (the parts' M template, V, combined)
         vehicle = compiled.VehicleArrays(
@@ -126,7 +127,8 @@ class CompiledBackend:
                                values[2] - k * V * values[3], values[3]], order='C')
         return KernelEntry(compiled.KernelOperator(
             *templates, parts.runs, parts.rows, parts.cols, values, gw.kl, gw.ku,
-            *factors, op.Fg, op.idx, op.vals, *op.rate_rows, *mid), op.mid_rows is not None)
+            *factors, self._no_twist, op.Fg, op.idx, op.vals, *op.rate_rows, *mid),
+            op.mid_rows is not None)
 
     def _factors(self, op: GuidewayOperator):
         """

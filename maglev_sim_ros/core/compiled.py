@@ -55,7 +55,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import laws
+from . import laws, twisted_band
 # AVAILABLE, CompileError, MAX_MULTIPLIER, band_lu_factor, remap_momentum and remap_state
 # are not used here: the stepper, its back-ends and the moving frame import them from here
 from .band_kernels import (AVAILABLE, band_lu_factor, band_lu_solve,  # noqa: F401
@@ -79,7 +79,9 @@ class KernelOperator(NamedTuple):
     ``TM, TC, TK, TG``: the band parts' templates of ``M, C, K, G`` with the shared column
     ``runs`` and the corrections ``crows, ccols, cvals`` (4 rows; for the momentum scheme
     ``TC``, ``TK`` and their corrections hold ``k M + C + Vf G`` and ``K - k Vf G``);
-    ``kl, ku``; ``lu, piv``: factors of the effective matrix (:func:`band_lu_solve`);
+    ``kl, ku``; ``lu, piv``: factors of the effective matrix (:func:`band_lu_solve`), or
+    with ``twist[0] >= 0`` factored from both ends, meeting at that row
+    (:mod:`.twisted_band`; ``twist[0] = -1``: from the top only);
     ``Fg = N^T S^-1 N`` (m/N); ``idx, vals``: the rows under the magnets; ``riv, rvv,
     riu, rvu``: the rate rows; ``mid_idx, mid_vals``: the mid-span row (may be empty).
     """
@@ -96,6 +98,7 @@ class KernelOperator(NamedTuple):
     ku: int
     lu: np.ndarray
     piv: np.ndarray
+    twist: np.ndarray
     Fg: np.ndarray
     idx: np.ndarray
     vals: np.ndarray
@@ -259,6 +262,16 @@ def _magnet_law(fl, cg, h, yd, ydd, inp, i_out, clipped, Fh, dF_dh, dF_dy, a0, a
 
 
 @jit_inline
+def _solve(op, b, first, last):
+    """Solve ``S x = b`` in place, ``b`` zero outside rows ``first .. last``."""
+    p = op.twist[0]
+    if p >= 0:
+        twisted_band.solve(op.lu, p, b, first, last, 0, b.shape[0] - 1)
+    else:
+        band_lu_solve(op.lu, op.kl, op.ku, op.piv, b, first)
+
+
+@jit_inline
 def _guideway_free_response(w, mw, op, old, sp):
     """Write the guideway's history right-hand side into ``sp.x0`` and solve it with ``S``."""
     u, ud, udd, gm = old.u, old.ud, old.udd, old.gm
@@ -294,7 +307,7 @@ def _guideway_free_response(w, mw, op, old, sp):
             parts_matvec2_add(op.TK, op.TK, op.runs, kl, ku, u, tC, x0, -w.af)
             sparse_matvec2_add(op.crows, op.ccols, op.cvals[2], op.cvals[2], u, tC, x0,
                                -w.af)
-    band_lu_solve(op.lu, kl, ku, op.piv, x0)
+    _solve(op, x0, 0, n - 1)
 
 
 @jit_inline
@@ -406,7 +419,7 @@ def _guideway_update(w, mw, op, old, new, inp, sp):
     u, ud, udd, u1, ud1, udd1 = old.u, old.ud, old.udd, new.u, new.ud, new.udd
     F, idx, vals = inp.F, op.idx, op.vals
     n = u.shape[0]
-    first = n
+    first, last = n, 0
     for i in range(n):
         u1[i] = 0.0
     for k in range(F.shape[0]):
@@ -414,7 +427,8 @@ def _guideway_update(w, mw, op, old, new, inp, sp):
             if vals[k, p] != 0.0:  # (a row's unused entries: index 0, weight 0)
                 u1[idx[k, p]] += vals[k, p] * F[k]
                 first = min(first, idx[k, p])
-    band_lu_solve(op.lu, op.kl, op.ku, op.piv, u1, first)
+                last = max(last, idx[k, p])
+    _solve(op, u1, first, last)
     total = 0.0
     for i in range(n):
         u1[i] += sp.x0[i]
