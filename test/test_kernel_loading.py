@@ -70,3 +70,22 @@ def test_after_loading_the_first_speed_change_loads_nothing():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=300, check=True)
     assert out.stdout.split() == ['1', '1']
+
+
+def test_the_warm_up_after_loading_still_fills_a_span():
+    """
+    ``load_kernels`` keeps the first phase; the realtime warm-up then fills the whole span.
+
+    The node calls both before a realtime run. The warm-up used to stop at its first
+    reuse, which after ``load_kernels`` is its own first step: the run then built the
+    first span's operators inside its deadlines (every third step 0.7-1 ms, at 300 km/h).
+    """
+    st = make_stepper(BASE)
+    load_kernels(st)
+    taken = st.warm_up(max_wall_s=60.0)
+    span_steps = BASE.guideway.L / (BASE.simulation.speed * BASE.simulation.dt)  # 300
+    assert taken == round(span_steps) + 1
+    assert st.operator_cache_info().size == round(span_steps)
+    for _ in range(400):
+        st.step()
+    assert st.n_operator_reuses == 400  # nothing built in the run

@@ -255,6 +255,23 @@ def _record(path, n=3000, **kw):
     return r, sent
 
 
+@pytest.mark.skipif(not hasattr(os, 'sched_getaffinity'), reason='Linux only')
+def test_the_writer_keeps_to_the_last_cpu_the_recording_process_may_use(tmp_path):
+    """Its bursts then leave the other CPUs to the step loop's wake-ups (_writer.py)."""
+    allowed = sorted(os.sched_getaffinity(0))
+    r = Recorder(tmp_path / 'run.mcap')
+    try:
+        deadline = time.monotonic() + 30.0
+        while True:  # the writer sets it as it starts
+            cpus = sorted(os.sched_getaffinity(r.writer_pid))
+            if cpus != allowed or len(allowed) < 2 or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+    finally:
+        r.close()
+    assert cpus == (allowed[-1:] if len(allowed) >= 2 else allowed)
+
+
 def test_a_recording_reads_back_with_the_mcap_reader(tmp_path):
     path = tmp_path / 'run.mcap'
     r, sent = _record(path)

@@ -196,8 +196,28 @@ def _frames(fd: int, session: _Session, idle: float):
         del buf[:at]
 
 
+def keep_to_one_cpu() -> None:
+    """
+    Run this process on one CPU only: the last the recording process may use, if two or more.
+
+    The writer works in bursts (parsing, compressing, writing a chunk). Left free, the
+    kernel ran a burst on whichever core was free at that moment, often the one where the
+    ``sim`` node's step loop was about to wake from its sleep to the next deadline: in 5 s
+    of realtime at 1 kHz on this project's 2-core machine, 61 wake-ups came more than 1 ms
+    late and 127 steps missed their deadline, against 7 and 11 with the writer kept to one
+    CPU (the loop then wakes on the other). Where only one CPU is allowed, nothing changes.
+    """
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) >= 2:
+            os.sched_setaffinity(0, {cpus[-1]})
+    except (AttributeError, OSError):  # not Linux, or not allowed: run anywhere
+        pass
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    keep_to_one_cpu()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     if hasattr(signal, 'SIGXFSZ'):  # over a file size limit: EFBIG, not death
