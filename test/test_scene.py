@@ -91,6 +91,32 @@ def test_ids_are_stable_from_scene_to_scene(run):
     assert set(ids1) == set(ids2)
 
 
+def test_the_serialized_scene_is_what_rclpy_makes_of_the_markers(run):
+    """
+    ``SceneBuilder.serialized`` (ros/cdr.py) against rclpy's serialization of ``markers``.
+
+    Deserialized (rclpy leaves the CDR padding bytes unset, so raw bytes differ there
+    only), over 1.5 spans of travel (spans entering and leaving the domain), every kind of
+    marker, stamps of several whole seconds.
+    """
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+    sc = load_scenario('transrapid_shanghai').with_values(**{
+        'irregularity.kind': 'sine', 'irregularity.A_z': 5e-4})
+    st = make_stepper(sc)
+    q0 = st.q.copy()
+    b = scene.SceneBuilder(exaggeration=750.0)
+    for k in range(12):
+        for _ in range(37):
+            st.step()
+        snap = scene.snapshot(st, q0)
+        stamp_ns = 1_000_000_000 * k + 37_000_000 * k + 1
+        ours = b.serialized(snap, stamp_ns)
+        theirs = serialize_message(b.markers(snap, stamp_ns))
+        assert len(ours) == len(theirs)
+        assert deserialize_message(ours, MarkerArray) == deserialize_message(theirs, MarkerArray)
+
+
 def test_render_png(run, tmp_path):
     st, q0 = run
     path = tmp_path / 'scene.png'

@@ -305,13 +305,12 @@ class CoupledStepper:
         """
         Fill the per-span operator cache before a run; returns the steps it took.
 
-        Steps from the start until a step after the first reuses a cached operator (one
-        span at constant speed: the first step's phase again) or ``max_wall_s`` (s) of
-        wall time, then :meth:`reset` s back to the exact start, keeping the cache: the run
-        that follows is bit-identical to a cold one, only its first span is faster (a
-        real-time loop meets its first deadlines). The first step's own reuse does not
-        count: :func:`load_kernels` keeps that phase before the warm-up. Does nothing (0)
-        after the first step or when the guideway does not repeat.
+        Steps from the start until a step after the first (whose phase
+        :func:`load_kernels` may have kept) reuses a cached operator, one span at constant
+        speed, or ``max_wall_s`` (s) of wall time; then :meth:`reset` s back to the exact
+        start, keeping the cache: the run that follows is bit-identical to a cold one, only
+        its first span is faster (a real-time loop meets its first deadlines). Does nothing
+        (0) after the first step or when the guideway does not repeat.
         """
         if self.n_steps or self.guideway.configuration_key() is None:
             return 0

@@ -32,10 +32,12 @@ from geometry_msgs.msg import Point
 import numpy as np
 from visualization_msgs.msg import Marker, MarkerArray
 
+from . import cdr
 from .messages import ns_to_stamp
 
 FRAME = 'maglev_scene'
 LIFETIME = 0.5  # s
+LIFETIME_NS = int(LIFETIME * 1e9)
 DRAWN_GAP = 0.15  # m, the nominal gap as drawn
 MAGNET_SIZE = (2.8, 0.6, 0.3)  # m, x y z
 BOGIE_SIZE = (5.6, 1.0, 0.5)
@@ -73,119 +75,125 @@ def snapshot(stepper, q_start) -> dict:
 
 
 class SceneBuilder:
-    """Markers of a snapshot (module docstring); reuses nothing between calls."""
+    """
+    Markers of a snapshot (module docstring): as message objects or serialized.
+
+    :meth:`plain` computes them once as :class:`.cdr.PlainMarker` s; :meth:`markers` turns
+    those into a ``MarkerArray``, :meth:`serialized` into its wire form without message
+    objects (the node's path: the same bytes, a tenth of the cost).
+    """
 
     def __init__(self, exaggeration: float = 1000.0):
-        """Check ``exaggeration`` (the factor on vertical motion drawn, > 0); cache empty."""
+        """Check ``exaggeration`` (the factor on vertical motion drawn, > 0)."""
         if not (math.isfinite(exaggeration) and exaggeration > 0.0):
             raise ValueError(f'scene_exaggeration: must be finite and > 0, got '
                              f'{exaggeration!r}')
         self.exaggeration = float(exaggeration)
-        self._cache = {}  # (ns, id) -> Marker: built once, refilled (a Marker costs ~0.1 ms)
 
-    def markers(self, snap: dict, stamp_ns: int) -> MarkerArray:
-        """Return the ``MarkerArray`` of ``snap`` (:func:`snapshot`), stamped ``stamp_ns``."""
-        self._stamp = ns_to_stamp(stamp_ns)
+    def plain(self, snap: dict) -> list:
+        """Return the markers of ``snap`` (:func:`snapshot`) as :class:`.cdr.PlainMarker` s."""
         ex = self.exaggeration
         s, L = snap['position'], snap['span_length']
         X, w = snap['field_x'], snap['field_w']
         beam_z = lambda x: -ex * np.interp(x + s, X, w)  # noqa: E731  x relative to s
         k_car = math.floor(s / L)
-        arr = MarkerArray()
+        out = []
         k_lo, k_hi = math.floor(X[0] / L), math.floor(X[-1] / L)
         for k in range(k_lo, k_hi + 1):
             inside = (X >= max(k * L, X[0])) & (X <= min((k + 1) * L, X[-1]))
             if inside.sum() < 2:
                 continue
-            mk = self._marker('spans', ID_OFFSET + k - k_car, Marker.LINE_STRIP)
-            mk.scale.x = 0.15
-            xs = np.linspace(max(k * L, X[0]), min((k + 1) * L, X[-1]), SPAN_POINTS)
-            zs = beam_z(xs - s)
-            if len(mk.points) != SPAN_POINTS:
-                mk.points = [Point() for _ in range(SPAN_POINTS)]
-            for pt, x, z in zip(mk.points, (xs - s).tolist(), zs.tolist()):
-                pt.x, pt.z = x, z
-            arr.markers.append(mk)
+            xs = np.linspace(max(k * L, X[0]), min((k + 1) * L, X[-1]), SPAN_POINTS) - s
+            pts = np.zeros((SPAN_POINTS, 3))
+            pts[:, 0], pts[:, 2] = xs, beam_z(xs)
+            out.append(_plain('spans', ID_OFFSET + k - k_car, Marker.LINE_STRIP,
+                              scale=(0.15, 0.0, 0.0), points=pts))
         for k in range(math.ceil(X[0] / L), k_hi + 1):
             x = k * L - s
             z = float(beam_z(x))
-            mk = self._box('bearings', ID_OFFSET + k - k_car, (x, 0.0, z - 0.6), (0.6, 1.2, 1.0))
-            arr.markers.append(mk)
+            out.append(_box('bearings', ID_OFFSET + k - k_car, (x, 0.0, z - 0.6),
+                            (0.6, 1.2, 1.0)))
             if snap['joints']:
-                mk = self._marker('joints', ID_OFFSET + k - k_car, Marker.SPHERE)
-                mk.pose.position.x, mk.pose.position.z = x, z
-                mk.scale.x = mk.scale.y = mk.scale.z = 0.5
-                arr.markers.append(mk)
-        self._vehicle(arr, snap, beam_z)
+                out.append(_plain('joints', ID_OFFSET + k - k_car, Marker.SPHERE,
+                                  position=(x, 0.0, z), scale=(0.5, 0.5, 0.5)))
+        self._vehicle(out, snap, beam_z)
         gap_min = float(np.min(snap['gap']))
-        mk = self._marker('text', 0, Marker.TEXT_VIEW_FACING)
-        mk.pose.position.z = CAR_HEIGHT + 4.0
-        mk.scale.z = 1.0
-        mk.text = (f"{snap['speed'] * 3.6:.1f} km/h, min gap {gap_min * 1e3:.3f} mm, "
-                   f"t = {snap['t']:.2f} s (vertical x{ex:g})")
-        arr.markers.append(mk)
-        return arr
+        speed_kmh, t = snap['speed'] * 3.6, snap['t']
+        out.append(_plain('text', 0, Marker.TEXT_VIEW_FACING,
+                          position=(0.0, 0.0, CAR_HEIGHT + 4.0), scale=(0.0, 0.0, 1.0),
+                          text=(f'{speed_kmh:.1f} km/h, min gap {gap_min * 1e3:.3f} mm, '
+                                f't = {t:.2f} s (vertical x{ex:g})')))
+        return out
 
-    def _vehicle(self, arr, snap, beam_z) -> None:
+    def markers(self, snap: dict, stamp_ns: int) -> MarkerArray:
+        """Return the ``MarkerArray`` of ``snap`` (:func:`snapshot`), stamped ``stamp_ns``."""
+        stamp = ns_to_stamp(stamp_ns)
+        return MarkerArray(markers=[_message(p, stamp) for p in self.plain(snap)])
+
+    def serialized(self, snap: dict, stamp_ns: int) -> bytes:
+        """Return the wire form of :meth:`markers` (CDR, as rclpy writes it), without objects."""
+        return cdr.encode_marker_array(self.plain(snap), FRAME, stamp_ns, LIFETIME_NS)
+
+    def _vehicle(self, out, snap, beam_z) -> None:
         """
-        Append the magnets, bogies and car body of ``snap`` to ``arr``.
+        Append the magnets, bogies and car body of ``snap`` to ``out``.
 
         ``beam_z(x)`` is the drawn guideway level (m) at ``x`` (m, from the car-body centre).
         """
         ex = self.exaggeration
         off = snap['magnet_offsets']
-        mag_top = []
         for k, a in enumerate(off):
             gap_drawn = DRAWN_GAP + ex * (snap['gap'][k] - snap['h0'])
             z = float(beam_z(a)) - gap_drawn - MAGNET_SIZE[2] / 2
-            mag_top.append(z + MAGNET_SIZE[2] / 2)
-            arr.markers.append(self._box('magnets', k, (float(a), 0.0, z), MAGNET_SIZE))
+            out.append(_box('magnets', k, (float(a), 0.0, z), MAGNET_SIZE))
         base = -DRAWN_GAP - MAGNET_SIZE[2]  # the nominal magnet bottom
         for j, a in enumerate(snap['bogie_offsets']):
             z = base - BOGIE_SIZE[2] / 2 - ex * snap['bogie_bounce'][j]
-            mk = self._box('bogies', j, (float(a), 0.0, float(z)), BOGIE_SIZE,
-                           pitch=ex * snap['bogie_pitch'][j])
-            arr.markers.append(mk)
+            out.append(_box('bogies', j, (float(a), 0.0, float(z)), BOGIE_SIZE,
+                            pitch=ex * snap['bogie_pitch'][j]))
         length = float(off[0] - off[-1]) + MAGNET_SIZE[0]
         z = 1.0 + CAR_HEIGHT / 2 - ex * snap['car_bounce']
-        arr.markers.append(self._box('car_body', 0, (0.0, 0.0, float(z)),
-                                     (length, 3.4, CAR_HEIGHT), pitch=ex * snap['car_pitch']))
+        out.append(_box('car_body', 0, (0.0, 0.0, float(z)), (length, 3.4, CAR_HEIGHT),
+                        pitch=ex * snap['car_pitch']))
 
-    def _marker(self, ns: str, mid: int, kind: int) -> Marker:
-        """
-        Return the marker ``(ns, mid)`` stamped with the current stamp.
 
-        The cached one, else a new one of type ``kind`` with its frame, colour and lifetime.
-        """
-        mk = self._cache.get((ns, mid))
-        if mk is not None:
-            mk.header.stamp = self._stamp
-            return mk
-        mk = self._cache[ns, mid] = Marker()
-        mk.header.frame_id = FRAME
-        mk.header.stamp = self._stamp
-        mk.ns, mk.id, mk.type, mk.action = ns, int(mid), kind, Marker.ADD
-        mk.pose.orientation.w = 1.0
-        mk.lifetime.sec, mk.lifetime.nanosec = int(LIFETIME), int((LIFETIME % 1) * 1e9)
-        r, g, b = COLORS[ns]
-        mk.color.r, mk.color.g, mk.color.b, mk.color.a = r, g, b, 1.0
-        return mk
+_NO_POINTS = np.zeros((0, 3))
 
-    def _box(self, ns, mid, xyz, size, pitch: float = 0.0) -> Marker:
-        """
-        Return the ``CUBE`` marker ``(ns, mid)`` placed and sized.
 
-        Its centre at ``xyz`` (m), its size ``size`` (m, x y z), pitched nose-down by
-        ``pitch`` (rad).
-        """
-        mk = self._marker(ns, mid, Marker.CUBE)
-        pos = mk.pose.position
-        pos.x, pos.y, pos.z = float(xyz[0]), float(xyz[1]), float(xyz[2])
-        # nose-down pitch: a positive rotation about y (left), quaternion (0, sin, 0, cos)
-        mk.pose.orientation.y = math.sin(0.5 * pitch)
-        mk.pose.orientation.w = math.cos(0.5 * pitch)
-        mk.scale.x, mk.scale.y, mk.scale.z = (float(v) for v in size)
-        return mk
+def _plain(ns, mid, kind, position=(0.0, 0.0, 0.0), orientation=(0.0, 0.0, 0.0, 1.0),
+           scale=(0.0, 0.0, 0.0), points=_NO_POINTS, text='') -> cdr.PlainMarker:
+    """Return a :class:`.cdr.PlainMarker` in the colour of ``ns`` (alpha 1)."""
+    return cdr.PlainMarker(ns, int(mid), kind, tuple(float(v) for v in position),
+                           orientation, tuple(float(v) for v in scale),
+                           (*COLORS[ns], 1.0), points, text)
+
+
+def _box(ns, mid, xyz, size, pitch: float = 0.0) -> cdr.PlainMarker:
+    """
+    Return the ``CUBE`` marker ``(ns, mid)`` placed and sized.
+
+    Its centre at ``xyz`` (m), its size ``size`` (m, x y z), pitched nose-down by ``pitch``
+    (rad): a positive rotation about y (left), quaternion ``(0, sin, 0, cos)``.
+    """
+    return _plain(ns, mid, Marker.CUBE, position=xyz, scale=size,
+                  orientation=(0.0, math.sin(0.5 * pitch), 0.0, math.cos(0.5 * pitch)))
+
+
+def _message(p: cdr.PlainMarker, stamp) -> Marker:
+    """Return the ``Marker`` of ``p`` in :data:`FRAME` at ``stamp``, living :data:`LIFETIME`."""
+    mk = Marker()
+    mk.header.frame_id = FRAME
+    mk.header.stamp = stamp
+    mk.ns, mk.id, mk.type, mk.action = p.ns, p.mid, p.kind, Marker.ADD
+    pos, q = mk.pose.position, mk.pose.orientation
+    pos.x, pos.y, pos.z = p.position
+    q.x, q.y, q.z, q.w = (float(v) for v in p.orientation)
+    mk.scale.x, mk.scale.y, mk.scale.z = p.scale
+    mk.color.r, mk.color.g, mk.color.b, mk.color.a = p.color
+    mk.lifetime.sec, mk.lifetime.nanosec = divmod(LIFETIME_NS, 1_000_000_000)
+    mk.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in p.points]
+    mk.text = p.text
+    return mk
 
 
 def _box_edges(mk):

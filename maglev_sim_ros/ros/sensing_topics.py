@@ -7,8 +7,9 @@ with every state message when the sensors or the coils are not ideal (with ideal
 would repeat ``magnet_states`` and ``magnet_feedback`` exactly, so they are not sent).
 ``scene`` (``visualization_msgs/MarkerArray``, :mod:`.scene`): at ``scene_rate`` Hz of wall
 time (0: off), checked at each published state, built only while recording or while
-someone subscribes (one scene costs about 6 ms of CPU here, mostly rclpy's conversion of
-the ~40 markers: at 30 Hz a fifth of a core, and in realtime a few late steps each time).
+someone subscribes, and serialized without message objects (:meth:`.SceneBuilder.serialized`:
+about 0.6 ms a scene here, against 2-3 ms through rclpy's conversion of the ~30 markers,
+which in realtime at 30 Hz made two or three steps a scene miss their deadlines).
 Both go through the node's ``emit``, so they are recorded like every other topic.
 """
 
@@ -69,7 +70,6 @@ class SensingTopics:
                 self._next_scene = now + self._period
                 if (self.node.recording.recorder is None
                         and self.node.publishers_by_key['scene'].get_subscription_count() == 0):
-                    return  # nobody to draw for: a scene costs ~6 ms (rclpy's conversion)
+                    return  # nobody to draw for
                 snap = scene.snapshot(self.node.stepper, self._q_start)
-                emit('scene', m.serialize_exact(self._scene.markers(snap, stamp_ns)),
-                     stamp_ns)
+                emit('scene', self._scene.serialized(snap, stamp_ns), stamp_ns)
