@@ -9,7 +9,9 @@ late by more than a step. Targets: p99 and drift < 1 ms, under 1 % late.
 ``--seconds`` (default 60, or ``BENCH_REALTIME_SECONDS``): simulated seconds, at 300 km/h.
 ``--ramp``: instead, the speed ramp of ``bench/node_ramp.py``, 300 -> 432 km/h at 2 m/s^2
 (18.3 s, given as a ``speed_profile`` by time, every step's operator built), then
-``--seconds`` minus that at 432 km/h.
+``--seconds`` minus that at 432 km/h. ``--record``: record every message to an MCAP file
+as ``make sim`` does (which also builds the 30 Hz scene), and check that the file holds what
+was published.
 """
 
 import argparse
@@ -31,6 +33,8 @@ def main():
                    help='simulated seconds (s)')
     p.add_argument('--ramp', action='store_true',
                    help='300 -> 432 km/h at 2 m/s^2 first (18.3 s)')
+    p.add_argument('--record', action='store_true',
+                   help='record to a temporary MCAP file (and build the scenes), as make sim')
     args = p.parse_args()
     ramp_s = (V1 - V0) / ACCEL
     params = {'mode': 'realtime', 'duration': args.seconds}
@@ -42,8 +46,13 @@ def main():
             with open(profile, 'w', encoding='utf-8') as fh:
                 fh.write(f'time_s,speed_m_s\n0,{V0!r}\n{ramp_s!r},{V1!r}\n')
             params.update(speed_profile=profile, max_acceleration=ACCEL)
+        if args.record:
+            params['record'] = os.path.join(tmp, 'realtime.mcap')
         s = run_sim(params, domain(), timeout=3600 + 2 * args.seconds)
-    print(json.dumps({'bench': 'realtime_jitter', 'ramp': args.ramp,
+        if args.record and (s['recording'] != 'ok' or s['recorded'] != {
+                **s['published'], '/commands': 0, '/speed_command': 0}):
+            raise SystemExit(f"recording incomplete: {s['recording']} {s['recorded']}")
+    print(json.dumps({'bench': 'realtime_jitter', 'ramp': args.ramp, 'record': args.record,
                       'p99_lateness_ms': round(s['p99_lateness_ms'], 3),
                       'drift_ms': round(s['drift_ms'], 3), 'late_steps': s['late_steps'],
                       'late_fraction': round(s['late_steps'] / max(s['steps'], 1), 5),

@@ -8,6 +8,7 @@ rclpy node in its own context. No mocks: what is checked is what a ROS user woul
 import json
 import math
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -621,6 +622,10 @@ def test_a_realtime_run_summarises_its_lateness_in_bounded_memory(peer):
     assert p.returncode == 0, out + err
     s = summary_of(out)
     assert s['steps'] == 500 and s['mode'] == 'realtime'
+    # the start-up's objects are out of the garbage collector's full collections
+    frozen = re.search(r'(\d+) start-up objects frozen out of the garbage collector',
+                       out + err)
+    assert frozen and int(frozen.group(1)) > 10_000, err[-2000:]
     # the histogram's p99 (0.01 ms bins) lies between 0 and the maximum lateness; the drift
     # is the last step's lateness, also at most the maximum
     assert 0.0 <= s['p99_lateness_ms'] <= s['max_lateness_ms'] + 1e-9, s

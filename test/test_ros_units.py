@@ -264,3 +264,15 @@ def test_run_time_changes_map_to_the_settings_by_the_parameter_table():
     import dataclasses
     assert set(fields) <= {f.name for f in dataclasses.fields(st)}
     assert len(fields) == len(changeable)
+
+
+def test_the_start_up_objects_are_frozen_out_of_the_garbage_collector():
+    import gc
+    from maglev_sim_ros.ros.sim_parts import freeze_start_up_objects
+    try:
+        frozen = freeze_start_up_objects()
+        assert frozen == gc.get_freeze_count() > 10_000  # this test process's modules
+        assert gc.collect() == 0  # nothing was left to collect, and the frozen are not looked at
+    finally:
+        gc.unfreeze()
+    assert gc.get_freeze_count() == 0

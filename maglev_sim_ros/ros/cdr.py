@@ -45,30 +45,25 @@ class PlainMarker(NamedTuple):
 
 
 _HEADER = b'\x00\x01\x00\x00'
-_I32x3 = struct.Struct('<3i')
-_F64x10 = struct.Struct('<10d')
-_F32x4 = struct.Struct('<4f')
+_ZEROS = bytes(8)
 _STAMP = struct.Struct('<iI')
 _U32 = struct.Struct('<I')
+_IDS = struct.Struct('<3i')  # id, type, action
+_POSE_SCALE = struct.Struct('<10d')  # position, orientation, scale
+_COLOR_LIFE = struct.Struct('<4fiI?')  # color, lifetime, frame_locked
 
 
 class _Writer:
-    """Append CDR fields to a bytearray, aligned from the end of the encapsulation header."""
+    """Append CDR fields to a bytearray, aligned from where it starts."""
 
-    def __init__(self):
-        """Start with the encapsulation header (plain CDR, little-endian)."""
-        self.buf = bytearray(_HEADER)
+    def __init__(self, start: bytes = b''):
+        """Start with ``start`` (its length counts for nothing in the alignment)."""
+        self.buf = bytearray(start)
+        self._base = len(start)
 
     def align(self, n: int) -> None:
-        """Pad to a multiple of ``n`` bytes from the payload's start."""
-        pad = -(len(self.buf) - 4) % n
-        if pad:
-            self.buf += b'\x00' * pad
-
-    def put(self, st: struct.Struct, alignment: int, *values) -> None:
-        """Append ``values`` packed by ``st``, aligned to ``alignment`` bytes."""
-        self.align(alignment)
-        self.buf += st.pack(*values)
+        """Pad to a multiple of ``n`` bytes from the start."""
+        self.buf += _ZEROS[:-(len(self.buf) - self._base) % n]
 
     def u32(self, v: int) -> None:
         """Append a ``uint32`` (a length or a count)."""
@@ -81,9 +76,38 @@ class _Writer:
         self.buf += s
         self.buf += b'\x00'
 
-    def boolean(self, v: bool) -> None:
-        """Append a bool (one byte)."""
-        self.buf += b'\x01' if v else b'\x00'
+
+def _tail(text: str) -> bytes:
+    """
+    Return a marker's fields after ``points``, from a 4-byte aligned start.
+
+    No colours, texture or uv coordinates; ``text``; no mesh. None of them is aligned to
+    more than 4 bytes, so the bytes depend on ``text`` only.
+    """
+    w = _Writer()
+    w.u32(0)  # colors
+    w.string(b'')  # texture_resource
+    w.align(4)
+    w.buf += _STAMP.pack(0, 0)  # texture: header (stamp, frame_id), format, data
+    w.string(b'')
+    w.string(b'')
+    w.u32(0)
+    w.u32(0)  # uv_coordinates
+    w.string(text.encode())
+    w.string(b'')  # mesh_resource
+    w.string(b'')  # mesh_file: filename, data
+    w.u32(0)
+    w.buf += b'\x00'  # mesh_use_embedded_materials
+    return bytes(w.buf)
+
+
+_NO_TEXT_TAIL = _tail('')
+
+
+def _string(s: str) -> bytes:
+    """Return the CDR string ``s`` from a 4-byte aligned start."""
+    b = s.encode()
+    return _U32.pack(len(b) + 1) + b + b'\x00'
 
 
 def encode_marker_array(markers, frame_id: str, stamp_ns: int, lifetime_ns: int) -> bytes:
@@ -91,37 +115,34 @@ def encode_marker_array(markers, frame_id: str, stamp_ns: int, lifetime_ns: int)
     Return the serialized ``MarkerArray`` of the :class:`PlainMarker` s ``markers``.
 
     Each in frame ``frame_id``, stamped ``stamp_ns`` (ns), ``action`` ADD, living
-    ``lifetime_ns`` (ns), not frame-locked, no per-point colours, texture or mesh.
+    ``lifetime_ns`` (ns), not frame-locked, no per-point colours, texture or mesh. The
+    fields of a marker are appended in a few runs (its alignment computed from the
+    buffer's length), the parts every marker shares prepared once.
     """
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     life_sec, life_nsec = divmod(int(lifetime_ns), 1_000_000_000)
-    frame = frame_id.encode()
-    w = _Writer()
-    w.u32(len(markers))
+    header = _STAMP.pack(sec, nsec) + _string(frame_id)  # from a 4-byte aligned start
+    names = {}
+    buf = bytearray(_HEADER)
+    buf += _U32.pack(len(markers))
     for mk in markers:
-        w.put(_STAMP, 4, sec, nsec)  # header
-        w.string(frame)
-        w.string(mk.ns.encode())
-        w.put(_I32x3, 4, mk.mid, mk.kind, 0)  # id, type, action ADD
-        w.put(_F64x10, 8, *mk.position, *mk.orientation, *mk.scale)  # pose, scale
-        w.put(_F32x4, 4, *mk.color)
-        w.put(_STAMP, 4, life_sec, life_nsec)  # lifetime
-        w.boolean(False)  # frame_locked
+        buf += _ZEROS[:-(len(buf) - 4) % 4]
+        buf += header
+        ns = names.get(mk.ns)
+        if ns is None:
+            ns = names[mk.ns] = _string(mk.ns)
+        buf += _ZEROS[:-(len(buf) - 4) % 4]
+        buf += ns
+        buf += _ZEROS[:-(len(buf) - 4) % 4]
+        buf += _IDS.pack(mk.mid, mk.kind, 0)
+        buf += _ZEROS[:-(len(buf) - 4) % 8]
+        buf += _POSE_SCALE.pack(*mk.position, *mk.orientation, *mk.scale)
+        buf += _COLOR_LIFE.pack(*mk.color, life_sec, life_nsec, False)
+        buf += _ZEROS[:-(len(buf) - 4) % 4]
         pts = mk.points
-        w.u32(len(pts))
+        buf += _U32.pack(len(pts))
         if len(pts):
-            w.align(8)
-            w.buf += np.ascontiguousarray(pts, dtype='<f8').tobytes()
-        w.u32(0)  # colors
-        w.string(b'')  # texture_resource
-        w.put(_STAMP, 4, 0, 0)  # texture: header (stamp, frame_id), format, data
-        w.string(b'')
-        w.string(b'')
-        w.u32(0)
-        w.u32(0)  # uv_coordinates
-        w.string(mk.text.encode())
-        w.string(b'')  # mesh_resource
-        w.string(b'')  # mesh_file: filename, data
-        w.u32(0)
-        w.boolean(False)  # mesh_use_embedded_materials
-    return bytes(w.buf)
+            buf += _ZEROS[:-(len(buf) - 4) % 8]
+            buf += np.ascontiguousarray(pts, dtype='<f8').tobytes()
+        buf += _NO_TEXT_TAIL if not mk.text else _tail(mk.text)
+    return bytes(buf)

@@ -91,32 +91,41 @@ class SceneBuilder:
         self.exaggeration = float(exaggeration)
 
     def plain(self, snap: dict) -> list:
-        """Return the markers of ``snap`` (:func:`snapshot`) as :class:`.cdr.PlainMarker` s."""
+        """
+        Return the markers of ``snap`` (:func:`snapshot`) as :class:`.cdr.PlainMarker` s.
+
+        The drawn guideway level under every span point, support and magnet comes from one
+        interpolation of the deflection field (one NumPy call instead of ~30: the scene is
+        built on the realtime loop's thread).
+        """
         ex = self.exaggeration
         s, L = snap['position'], snap['span_length']
         X, w = snap['field_x'], snap['field_w']
-        beam_z = lambda x: -ex * np.interp(x + s, X, w)  # noqa: E731  x relative to s
         k_car = math.floor(s / L)
-        out = []
         k_lo, k_hi = math.floor(X[0] / L), math.floor(X[-1] / L)
-        for k in range(k_lo, k_hi + 1):
-            inside = (X >= max(k * L, X[0])) & (X <= min((k + 1) * L, X[-1]))
-            if inside.sum() < 2:
-                continue
-            xs = np.linspace(max(k * L, X[0]), min((k + 1) * L, X[-1]), SPAN_POINTS) - s
+        ks = np.arange(k_lo, k_hi + 1)
+        a, b = np.maximum(ks * L, X[0]), np.minimum((ks + 1) * L, X[-1])
+        # spans with at least two field points drawn
+        drawn = (np.searchsorted(X, b, 'right') - np.searchsorted(X, a, 'left')) >= 2
+        xs = np.linspace(a[drawn], b[drawn], SPAN_POINTS, axis=1) - s  # (spans, points)
+        kb = np.arange(math.ceil(X[0] / L), k_hi + 1)
+        xb = kb * L - s  # the supports
+        off = snap['magnet_offsets']
+        z = -ex * np.interp(np.concatenate([xs.ravel(), xb, off]) + s, X, w)
+        zs, zb, zm = np.split(z, [xs.size, xs.size + xb.size])
+        out = []
+        for k, x_pts, z_pts in zip(ks[drawn].tolist(), xs, zs.reshape(xs.shape)):
             pts = np.zeros((SPAN_POINTS, 3))
-            pts[:, 0], pts[:, 2] = xs, beam_z(xs)
+            pts[:, 0], pts[:, 2] = x_pts, z_pts
             out.append(_plain('spans', ID_OFFSET + k - k_car, Marker.LINE_STRIP,
                               scale=(0.15, 0.0, 0.0), points=pts))
-        for k in range(math.ceil(X[0] / L), k_hi + 1):
-            x = k * L - s
-            z = float(beam_z(x))
-            out.append(_box('bearings', ID_OFFSET + k - k_car, (x, 0.0, z - 0.6),
+        for k, x, zk in zip(kb.tolist(), xb.tolist(), zb.tolist()):
+            out.append(_box('bearings', ID_OFFSET + k - k_car, (x, 0.0, zk - 0.6),
                             (0.6, 1.2, 1.0)))
             if snap['joints']:
                 out.append(_plain('joints', ID_OFFSET + k - k_car, Marker.SPHERE,
-                                  position=(x, 0.0, z), scale=(0.5, 0.5, 0.5)))
-        self._vehicle(out, snap, beam_z)
+                                  position=(x, 0.0, zk), scale=(0.5, 0.5, 0.5)))
+        self._vehicle(out, snap, zm.tolist())
         gap_min = float(np.min(snap['gap']))
         speed_kmh, t = snap['speed'] * 3.6, snap['t']
         out.append(_plain('text', 0, Marker.TEXT_VIEW_FACING,
@@ -134,18 +143,19 @@ class SceneBuilder:
         """Return the wire form of :meth:`markers` (CDR, as rclpy writes it), without objects."""
         return cdr.encode_marker_array(self.plain(snap), FRAME, stamp_ns, LIFETIME_NS)
 
-    def _vehicle(self, out, snap, beam_z) -> None:
+    def _vehicle(self, out, snap, magnet_z) -> None:
         """
         Append the magnets, bogies and car body of ``snap`` to ``out``.
 
-        ``beam_z(x)`` is the drawn guideway level (m) at ``x`` (m, from the car-body centre).
+        ``magnet_z``: the drawn guideway level (m) above each magnet.
         """
         ex = self.exaggeration
         off = snap['magnet_offsets']
-        for k, a in enumerate(off):
-            gap_drawn = DRAWN_GAP + ex * (snap['gap'][k] - snap['h0'])
-            z = float(beam_z(a)) - gap_drawn - MAGNET_SIZE[2] / 2
-            out.append(_box('magnets', k, (float(a), 0.0, z), MAGNET_SIZE))
+        gaps, h0 = snap['gap'].tolist(), snap['h0']
+        for k, a in enumerate(off.tolist()):
+            gap_drawn = DRAWN_GAP + ex * (gaps[k] - h0)
+            z = magnet_z[k] - gap_drawn - MAGNET_SIZE[2] / 2
+            out.append(_box('magnets', k, (a, 0.0, z), MAGNET_SIZE))
         base = -DRAWN_GAP - MAGNET_SIZE[2]  # the nominal magnet bottom
         for j, a in enumerate(snap['bogie_offsets']):
             z = base - BOGIE_SIZE[2] / 2 - ex * snap['bogie_bounce'][j]

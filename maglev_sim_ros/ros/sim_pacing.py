@@ -16,7 +16,8 @@ import time
 import rclpy
 
 from .run_logic import LatenessStats
-from .sim_parts import FAST_DRAIN_PERIOD, LOG_THROTTLE, sleep_until, WARM_UP_WALL
+from .sim_parts import (FAST_DRAIN_PERIOD, freeze_start_up_objects, LOG_THROTTLE, sleep_until,
+                        WARM_UP_WALL)
 from ..core.stepper import load_kernels
 
 SKIP = object()  # a pacing function's "no step now"
@@ -53,6 +54,8 @@ class Pacing:
         The kernels load from Numba's cache here (:func:`.load_kernels`, ``kernel_load_s``
         in the summary), not in the first steps: a realtime run's first deadlines, a fast
         run's wall time. Then lockstep waits for a controller, realtime warms the core up.
+        Last, the objects of the start-up are frozen out of the garbage collector
+        (:func:`.freeze_start_up_objects`).
         """
         try:
             self.kernel_load_s = load_kernels(self.node.stepper)
@@ -63,6 +66,9 @@ class Pacing:
             self._wait_for_peers()
         elif mode == 'realtime':
             self._warm_up()
+        frozen = freeze_start_up_objects()
+        self.node.get_logger().info(f'{frozen} start-up objects frozen out of the garbage '
+                                    f'collector')
 
     def _warm_up(self) -> None:
         """

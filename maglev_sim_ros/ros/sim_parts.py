@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import difflib
+import gc
 import json
 import math
 import sys
@@ -240,6 +241,22 @@ class Intake:
             self.command(msg)
         while (msg := take(node.speed_subscription)) is not None:
             self.speed_command(msg)
+
+
+def freeze_start_up_objects() -> int:
+    """
+    Collect once, then freeze the surviving objects out of the garbage collector.
+
+    Called before the step loop. The objects the start-up made (modules, the node, the
+    core's records: about 150 000) live for the whole run, yet each full collection of
+    the cyclic garbage collector traversed them all: 40-80 ms on this project's 2-core
+    machine, every few tens of seconds, which in realtime at 1 kHz stalled some 60 steps at
+    once (seen in a 20 s run with recording). Frozen, later collections look at the
+    loop's own short-lived objects only. Returns how many objects were frozen.
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
 
 
 def step_or_fault(node, currents, speed):
