@@ -199,6 +199,27 @@ def band_lu_factor(ab, kl, ku):
 MAX_MULTIPLIER = 10.0
 
 
+@jit_inline
+def back_substitute_44(lu, b, hi, stop):
+    """
+    Substitute back through unpivoted ``kl = ku = 4`` factors, rows ``hi`` down to ``stop``.
+
+    ``U`` with inverted diagonal (:func:`band_lu_factor`'s), ``b`` in place; the columns
+    after ``hi`` (if any) already taken off the rows above them. ``w0 .. w3`` hold
+    ``b[j .. j - 3]`` updated by the columns after ``j``; returns them for the rows ``stop -
+    1 .. stop - 4``, which the caller finishes (``stop >= 4``).
+    """
+    w0, w1, w2, w3 = b[hi], b[hi - 1], b[hi - 2], b[hi - 3]
+    for j in range(hi, stop - 1, -1):
+        bj = w0 * lu[4, j]
+        b[j] = bj
+        w0 = w1 - lu[3, j] * bj
+        w1 = w2 - lu[2, j] * bj
+        w2 = w3 - lu[1, j] * bj
+        w3 = b[j - 4] - lu[0, j] * bj
+    return w0, w1, w2, w3
+
+
 @jit
 def _solve_unpivoted_44(lu, b, first):
     """
@@ -226,17 +247,8 @@ def _solve_unpivoted_44(lu, b, first):
         bj = b[j]
         for i in range(1, n - j):
             b[j + i] -= lu[4 + i, j] * bj
-    # backward, upper triangle with inverted diagonal: w0..w3 are b[j..j-3] updated by
-    # the columns after j
-    w0, w1, w2, w3 = b[n - 1], b[n - 2], b[n - 3], b[n - 4]
-    for j in range(n - 1, 3, -1):
-        bj = w0 * lu[4, j]
-        b[j] = bj
-        w0 = w1 - lu[3, j] * bj
-        w1 = w2 - lu[2, j] * bj
-        w2 = w3 - lu[1, j] * bj
-        w3 = b[j - 4] - lu[0, j] * bj
-    b[3], b[2], b[1], b[0] = w0, w1, w2, w3
+    # backward, upper triangle with inverted diagonal
+    b[3], b[2], b[1], b[0] = back_substitute_44(lu, b, n - 1, 4)
     for j in range(3, -1, -1):
         b[j] *= lu[4, j]
         bj = b[j]

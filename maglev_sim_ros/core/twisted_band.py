@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 
-from .band_kernels import jit, jit_inline
+from .band_kernels import back_substitute_44, jit, jit_inline
 
 
 #: the largest multiplier :func:`factor`'s factors are used with. The elimination from
@@ -64,8 +64,13 @@ def choose_twist(n, first, last):
 
 
 @jit_inline
-def _pivot_from_above(lu, j):
-    """Eliminate below pivot ``j`` (rows ``j + i -= m_i row j``); return ``max |m_i|``, -1."""
+def _pivot(lu, j, s):
+    """
+    Eliminate with pivot ``j``: below it (``s = 1``, rows ``j + i -= m_i row j``) or above.
+
+    Above is ``s = -1``: rows ``j - i -= m_i row j``, the mirror image in the band's
+    storage. Returns ``max |m_i|``, or -1 for a zero or non-finite pivot.
+    """
     d = lu[4, j]
     if d == 0.0 or not math.isfinite(d):
         return -1.0
@@ -73,29 +78,11 @@ def _pivot_from_above(lu, j):
     lu[4, j] = r
     big = 0.0
     for i in range(1, 5):
-        m = lu[4 + i, j] * r
-        lu[4 + i, j] = m
+        m = lu[4 + s * i, j] * r
+        lu[4 + s * i, j] = m
         big = max(big, abs(m))
         for c in range(1, 5):
-            lu[4 + i - c, j + c] -= m * lu[4 - c, j + c]
-    return big
-
-
-@jit_inline
-def _pivot_from_below(lu, j):
-    """Eliminate above pivot ``j`` (rows ``j - i -= m_i row j``); return ``max |m_i|``, -1."""
-    d = lu[4, j]
-    if d == 0.0 or not math.isfinite(d):
-        return -1.0
-    r = 1.0 / d
-    lu[4, j] = r
-    big = 0.0
-    for i in range(1, 5):
-        m = lu[4 - i, j] * r
-        lu[4 - i, j] = m
-        big = max(big, abs(m))
-        for c in range(1, 5):
-            lu[4 - i + c, j - c] -= m * lu[4 + c, j - c]
+            lu[4 + s * (i - c), j + s * c] -= m * lu[4 - s * c, j + s * c]
     return big
 
 
@@ -113,18 +100,18 @@ def factor(lu, p):
     both = min(n_top, n_bot)
     big = 0.0
     for t in range(both):  # the two chains side by side
-        g_top = _pivot_from_above(lu, t)
-        g_bot = _pivot_from_below(lu, n - 1 - t)
+        g_top = _pivot(lu, t, 1)
+        g_bot = _pivot(lu, n - 1 - t, -1)
         if g_top < 0.0 or g_bot < 0.0:
             return -1.0
         big = max(big, g_top, g_bot)
     for t in range(both, n_top):
-        g = _pivot_from_above(lu, t)
+        g = _pivot(lu, t, 1)
         if g < 0.0:
             return -1.0
         big = max(big, g)
     for t in range(both, n_bot):
-        g = _pivot_from_below(lu, n - 1 - t)
+        g = _pivot(lu, n - 1 - t, -1)
         if g < 0.0:
             return -1.0
         big = max(big, g)
@@ -226,15 +213,8 @@ def _backward_above(lu, p, b, lo):
         for r in range(max(c - 4, 0), p):
             b[r] -= lu[4 + r - c, c] * x
     stop = max(lo, 4)
-    if p - 1 >= stop:  # w0 .. w3 are b[j .. j - 3] updated by the columns after j
-        w0, w1, w2, w3 = b[p - 1], b[p - 2], b[p - 3], b[p - 4]
-        for j in range(p - 1, stop - 1, -1):
-            x = w0 * lu[4, j]
-            b[j] = x
-            w0 = w1 - lu[3, j] * x
-            w1 = w2 - lu[2, j] * x
-            w2 = w3 - lu[1, j] * x
-            w3 = b[j - 4] - lu[0, j] * x
+    if p - 1 >= stop:
+        w0, w1, w2, w3 = back_substitute_44(lu, b, p - 1, stop)
         if stop > lo:  # rows 3 .. 0 are still to do
             b[3], b[2], b[1], b[0] = w0, w1, w2, w3
     for j in range(min(p, stop) - 1, lo - 1, -1):  # the first four rows
