@@ -615,6 +615,45 @@ def test_pause_step_resume_and_reset_services(peer):
     peer.spin_until(lambda: m.stamp_to_ns(clock[-1].clock) < 50_000_000, 10, 'time reset')
 
 
+def test_the_service_poller_answers_and_survives_a_callback_that_raises(peer):
+    """
+    ``fast_wait.ServicePoller`` (the sim node's housekeeping) over real DDS, in this process.
+
+    A server node outside every executor: one Trigger service that answers, one whose
+    callback raises. The poller answers the first; the second's request is logged and left
+    unanswered, and polling goes on.
+    """
+    from maglev_sim_ros.ros.fast_wait import ServicePoller
+    server = rclpy.create_node('poller_server', context=peer.ctx)
+    try:
+        def ok(_request, response):
+            response.success, response.message = True, 'polled'
+            return response
+
+        def broken(_request, _response):
+            raise RuntimeError('a fault of the callback')
+        server.create_service(Trigger, 'polled_ok', ok)
+        server.create_service(Trigger, 'polled_broken', broken)
+        poller = ServicePoller(server, SingleThreadedExecutor(context=peer.ctx))
+        futures = {}
+        for name in ('polled_ok', 'polled_broken'):
+            cli = peer.node.create_client(Trigger, name)
+            peer.spin_until(cli.service_is_ready, 30, f'the {name} service')
+            futures[name] = cli.call_async(Trigger.Request())
+        served = 0
+        end = time.monotonic() + 20.0
+        while not futures['polled_ok'].done() and time.monotonic() < end:
+            served += poller.poll()
+            peer.ex.spin_once(timeout_sec=0.02)
+        assert futures['polled_ok'].result().message == 'polled'
+        peer.spin_for(0.3)
+        served += poller.poll()
+        assert served == poller.served == 1  # the broken one's request was taken, not answered
+        assert not futures['polled_broken'].done()
+    finally:
+        server.destroy_node()
+
+
 # ---------------------------------------------------------------------------- realtime
 def test_a_realtime_run_summarises_its_lateness_in_bounded_memory(peer):
     p = peer.sim(duration=0.5)

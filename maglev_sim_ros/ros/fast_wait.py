@@ -5,7 +5,7 @@ rclpy's ``Executor.spin_once`` rebuilds a wait set from every entity of every no
 parameter services included) and runs each callback through a task; on this machine that
 caps a two-process ping-pong at about 1 200 round trips/s with a ``JointState``. Waiting on
 only the subscriptions that matter and taking their messages directly makes about 4 600.
-The nodes still hand their services and parameters to an ordinary executor between steps.
+The ``sim`` node serves its services between steps by direct takes too (:class:`ServicePoller`).
 
 This uses the rclpy implementation module (``rclpy.impl.implementation_singleton``) that
 the executors themselves use; it is pinned by ``ros-rclpy==7.1.6``.
@@ -47,3 +47,63 @@ class SubscriptionWaiter:
         finally:
             for h in handles:
                 h.__exit__(None, None, None)
+
+
+class ServicePoller:
+    """
+    Serve a node's services between steps by direct takes; its executor only now and then.
+
+    The ``sim`` node answers its services (``reset``, ``pause``, ...) and rclpy's parameter
+    services between steps. ``Executor.spin_once(0)`` rebuilds and waits on an rcl wait
+    set of every entity: 0.5-0.9 ms of the loop's thread on this project's 2-core machine
+    (up to 4 ms while another process keeps the other core busy), twenty times a second,
+    each delaying the realtime step after it. A direct take from each service costs a few
+    microseconds. The executor still runs every ``executor_period`` s, for what only it
+    serves (the publishers' QoS event callbacks).
+    """
+
+    def __init__(self, node, executor, executor_period: float = 1.0,
+                 log_throttle: float = 1.0):
+        """
+        Serve ``node``'s services, and run ``executor`` every ``executor_period`` (s).
+
+        A callback that raises is logged at most every ``log_throttle`` s.
+        """
+        self._node = node
+        self._executor = executor
+        self._period = executor_period
+        self._throttle = log_throttle
+        self._next_executor = 0.0  # time.perf_counter() of the executor's next visit
+        self.served = 0  # requests answered here
+
+    def serve(self, now: float) -> None:
+        """Answer the waiting requests (:meth:`poll`); at ``now`` (s), the executor if due."""
+        self.poll()
+        if now >= self._next_executor:
+            self._executor.spin_once(timeout_sec=0.0)
+            self._next_executor = now + self._period
+
+    def poll(self) -> int:
+        """
+        Answer at most one waiting request of each service; return how many.
+
+        The callbacks run here, synchronously, as the executor runs them. One that raises
+        is logged and its request left unanswered (the client times out); the run goes on.
+        """
+        served = 0
+        for srv in self._node.services:
+            with srv.handle:
+                taken = srv.handle.service_take_request(srv.srv_type.Request)
+            if taken is None or taken[1] is None:
+                continue
+            request, header = taken
+            try:
+                srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+            except Exception as exc:  # a callback's fault must not end the run
+                self._node.get_logger().error(
+                    f'service {srv.service_name}: {type(exc).__name__}: {exc}',
+                    throttle_duration_sec=self._throttle)
+                continue
+            served += 1
+        self.served += served
+        return served

@@ -17,8 +17,9 @@ Loop and wait strategy
     The node runs its own loop (:meth:`MaglevSimNode.run`) instead of ``rclpy.spin``: the
     hot path waits on the two command subscriptions only, with one reusable wait set
     (:class:`.fast_wait.SubscriptionWaiter`), and every outgoing message goes through
-    :meth:`MaglevSimNode.emit`. Services and parameter changes are served by an ordinary
-    executor between steps, at most every ``HOUSEKEEPING_PERIOD`` seconds of wall time.
+    :meth:`MaglevSimNode.emit`. Services and parameter changes are served between steps,
+    at most every ``HOUSEKEEPING_PERIOD`` seconds of wall time, by direct takes
+    (:class:`.fast_wait.ServicePoller`), and an ordinary executor once a second.
 
 Recording (parameter ``record``)
     Every message the node publishes and every message it takes from ``commands`` and
@@ -45,7 +46,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import messages as m
-from .fast_wait import SubscriptionWaiter
+from .fast_wait import ServicePoller, SubscriptionWaiter
 from .params import check_runtime_change, runtime_settings, settings_from_values
 from .qos import CLOCK_QOS, command_qos, RELIABLE, state_qos
 from .run_logic import CommandPolicy, Lockstep, RunControl, RunStats
@@ -112,7 +113,6 @@ class MaglevSimNode(Node):
         self._wall_running = 0.0
         self._t_start = None  # perf_counter() when the step loop started
         self.steps_total = 0
-        self._executor = None
         self._last_diag = (time.perf_counter(), 0)
         self.next_housekeeping = 0.0  # perf_counter() when housekeeping is due
         if st.record:
@@ -291,8 +291,8 @@ class MaglevSimNode(Node):
 
     # ------------------------------------------------------------------ loop
     def housekeeping(self, now: float) -> None:
-        """Serve one service or parameter callback, a reset, the recorder, diagnostics."""
-        self.executor_spin_once(0.0)  # ~0.5 ms: one callback per visit
+        """Serve the services and parameters, a reset, the recorder, diagnostics."""
+        self.service_poller.serve(now)  # a few us; the executor once a second
         if self.control.take_reset():
             self._reset()
         if self.recording.recorder is not None:
@@ -315,6 +315,7 @@ class MaglevSimNode(Node):
         """Set up the executor, connect or warm up by mode, publish step 0."""
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self)
+        self.service_poller = ServicePoller(self, self._executor)
         self.pacing.start(self.settings.mode)
         self._publish_state(self.stepper.out)
         self._publish_diagnostics()
