@@ -8,8 +8,8 @@ would repeat ``magnet_states`` and ``magnet_feedback`` exactly, so they are not 
 ``scene`` (``visualization_msgs/MarkerArray``, :mod:`.scene`): at ``scene_rate`` Hz of wall
 time (0: off), checked at each published state, built only while recording or while
 someone subscribes, and serialized without message objects (:meth:`.SceneBuilder.serialized`:
-about 0.6 ms a scene here, against 2-3 ms through rclpy's conversion of the ~30 markers,
-which in realtime at 30 Hz made two or three steps a scene miss their deadlines).
+about 0.3 ms a scene here, 0.8 ms inside a running node, against 2-3 ms through rclpy's
+conversion of the ~30 markers, which in realtime at 30 Hz made steps miss their deadlines).
 Both go through the node's ``emit``, so they are recorded like every other topic.
 """
 
