@@ -274,8 +274,8 @@ def compliance(lu, p, idx, vals, cols, Fg):
     ``Fg = N^T S^-1 N`` (m/N) from :func:`factor`'s factors with the twist ``p``.
 
     ``N``'s columns are the rows ``idx, vals`` under the magnets (n_magnets x entries;
-    unused entries have weight 0), each solved only between the magnets' rows and the
-    twist; ``cols`` is scratch (n_magnets x ``n``).
+    unused entries have weight 0), each eliminated from its own rows to the twist and
+    substituted back over the magnets' rows; ``cols`` is scratch (n_magnets x ``n``).
     """
     nm = idx.shape[0]
     first, last = rows_of(idx, vals)
@@ -287,7 +287,8 @@ def compliance(lu, p, idx, vals, cols, Fg):
         for q in range(idx.shape[1]):
             if vals[j, q] != 0.0:
                 c[idx[j, q]] = vals[j, q]
-        solve(lu, p, c, first, last, first, last)
+        f_j, l_j = rows_of(idx[j:j + 1], vals[j:j + 1])
+        solve(lu, p, c, f_j, l_j, first, last)
     for k in range(nm):
         for j in range(nm):
             s = 0.0
