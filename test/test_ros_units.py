@@ -272,7 +272,8 @@ def test_the_start_up_objects_are_frozen_out_of_the_garbage_collector():
     try:
         frozen = freeze_start_up_objects()
         assert frozen == gc.get_freeze_count() > 10_000  # this test process's modules
-        assert gc.collect() == 0  # nothing was left to collect, and the frozen are not looked at
+        # what a collection now looks at: the objects made since, not the frozen ones
+        assert len(gc.get_objects()) < frozen // 10
     finally:
         gc.unfreeze()
     assert gc.get_freeze_count() == 0

@@ -41,7 +41,7 @@ def _factored(ab, p):
 def test_the_whole_solve_equals_scipys(p):
     ab, _ = _band()
     lu, growth = _factored(ab, p)
-    assert 0.0 < growth == pytest.approx(tb.largest_multiplier(lu, p), rel=0, abs=0)
+    assert 0.0 < growth == tb.largest_multiplier(lu, p)  # the multipliers it stored
     b = np.random.default_rng(1).normal(size=N)
     x = b.copy()
     tb.solve(lu, p, x, 0, N - 1, 0, N - 1)

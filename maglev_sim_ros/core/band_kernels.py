@@ -200,6 +200,22 @@ MAX_MULTIPLIER = 10.0
 
 
 @jit_inline
+def sweep_row_44(lu, b, j, s, w0, w1, w2, w3, nxt):
+    """
+    One row of a substitution through ``kl = ku = 4`` band factors, in direction ``s``.
+
+    Stores ``b[j] = w0`` and returns the next row's registers: ``w1, w2, w3`` (the three rows
+    after ``j`` in direction ``s``, so far) and ``nxt`` (``b[j + 4 s]``), each less ``w0``
+    times column ``j``'s entry in its row, ``lu[4 + s, j] .. lu[4 + 4 s, j]``: below the
+    diagonal for ``s = 1``, above it for ``s = -1``. A forward elimination passes ``w0`` as
+    it is, a back substitution times the inverted pivot ``lu[4, j]``.
+    """
+    b[j] = w0
+    return (w1 - lu[4 + s, j] * w0, w2 - lu[4 + 2 * s, j] * w0,
+            w3 - lu[4 + 3 * s, j] * w0, nxt - lu[4 + 4 * s, j] * w0)
+
+
+@jit_inline
 def back_substitute_44(lu, b, hi, stop):
     """
     Substitute back through unpivoted ``kl = ku = 4`` factors, rows ``hi`` down to ``stop``.
@@ -211,12 +227,7 @@ def back_substitute_44(lu, b, hi, stop):
     """
     w0, w1, w2, w3 = b[hi], b[hi - 1], b[hi - 2], b[hi - 3]
     for j in range(hi, stop - 1, -1):
-        bj = w0 * lu[4, j]
-        b[j] = bj
-        w0 = w1 - lu[3, j] * bj
-        w1 = w2 - lu[2, j] * bj
-        w2 = w3 - lu[1, j] * bj
-        w3 = b[j - 4] - lu[0, j] * bj
+        w0, w1, w2, w3 = sweep_row_44(lu, b, j, -1, w0 * lu[4, j], w1, w2, w3, b[j - 4])
     return w0, w1, w2, w3
 
 
@@ -236,12 +247,7 @@ def _solve_unpivoted_44(lu, b, first):
     # forward, unit lower triangle: w0..w3 are b[j..j+3] updated by the columns before j
     w0, w1, w2, w3 = b[first], b[first + 1], b[first + 2], b[first + 3]
     for j in range(first, n - 4):
-        b[j] = w0
-        bj = w0
-        w0 = w1 - lu[5, j] * bj
-        w1 = w2 - lu[6, j] * bj
-        w2 = w3 - lu[7, j] * bj
-        w3 = b[j + 4] - lu[8, j] * bj
+        w0, w1, w2, w3 = sweep_row_44(lu, b, j, 1, w0, w1, w2, w3, b[j + 4])
     b[n - 4], b[n - 3], b[n - 2], b[n - 1] = w0, w1, w2, w3
     for j in range(n - 4, n - 1):  # the last four rows: the general loop
         bj = b[j]

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 
-from .band_kernels import back_substitute_44, jit, jit_inline
+from .band_kernels import back_substitute_44, jit, jit_inline, sweep_row_44
 
 
 #: the largest multiplier :func:`factor`'s factors are used with. The elimination from
@@ -138,22 +138,6 @@ def largest_multiplier(lu, p: int) -> float:
     return float(max(above, below, block))
 
 
-@jit_inline
-def _down(lu, b, j, a0, a1, a2, a3):
-    """One row of the elimination from above: ``a0 .. a3`` are ``b[j .. j + 3]`` so far."""
-    b[j] = a0
-    return (a1 - lu[5, j] * a0, a2 - lu[6, j] * a0, a3 - lu[7, j] * a0,
-            b[j + 4] - lu[8, j] * a0)
-
-
-@jit_inline
-def _up(lu, b, j, z0, z1, z2, z3, nxt):
-    """One row of the elimination from below: ``z0 .. z3`` are ``b[j .. j - 3]`` so far."""
-    b[j] = z0
-    return (z1 - lu[3, j] * z0, z2 - lu[2, j] * z0, z3 - lu[1, j] * z0,
-            nxt - lu[0, j] * z0)
-
-
 @jit
 def _forward(lu, p, b, first, last):
     """
@@ -176,16 +160,18 @@ def _forward(lu, p, b, first, last):
     n_read = max(n_bot - 4, 0)  # rows from below that read a row below the block
     both = min(n_top, n_read)
     for t in range(both):
-        a0, a1, a2, a3 = _down(lu, b, j0 + t, a0, a1, a2, a3)
+        j = j0 + t
+        a0, a1, a2, a3 = sweep_row_44(lu, b, j, 1, a0, a1, a2, a3, b[j + 4])
         j = j1 - t
-        z0, z1, z2, z3 = _up(lu, b, j, z0, z1, z2, z3, b[j - 4])
+        z0, z1, z2, z3 = sweep_row_44(lu, b, j, -1, z0, z1, z2, z3, b[j - 4])
     for t in range(both, n_top):
-        a0, a1, a2, a3 = _down(lu, b, j0 + t, a0, a1, a2, a3)
+        j = j0 + t
+        a0, a1, a2, a3 = sweep_row_44(lu, b, j, 1, a0, a1, a2, a3, b[j + 4])
     for t in range(both, n_read):
         j = j1 - t
-        z0, z1, z2, z3 = _up(lu, b, j, z0, z1, z2, z3, b[j - 4])
+        z0, z1, z2, z3 = sweep_row_44(lu, b, j, -1, z0, z1, z2, z3, b[j - 4])
     for t in range(n_read, n_bot):
-        z0, z1, z2, z3 = _up(lu, b, j1 - t, z0, z1, z2, z3, 0.0)
+        z0, z1, z2, z3 = sweep_row_44(lu, b, j1 - t, -1, z0, z1, z2, z3, 0.0)
     if n_top == 0:  # the block's rows as they are
         a0, a1, a2, a3 = b[p], b[p + 1], b[p + 2], b[p + 3]
     b[p], b[p + 1], b[p + 2], b[p + 3] = a0 + z3, a1 + z2, a2 + z1, a3 + z0
@@ -236,12 +222,7 @@ def _backward_below(lu, p, b, hi):
     if stop >= p + 4:  # w0 .. w3 are b[j .. j + 3] updated by the columns before j
         w0, w1, w2, w3 = b[p + 4], b[p + 5], b[p + 6], b[p + 7]
         for j in range(p + 4, stop + 1):
-            x = w0 * lu[4, j]
-            b[j] = x
-            w0 = w1 - lu[5, j] * x
-            w1 = w2 - lu[6, j] * x
-            w2 = w3 - lu[7, j] * x
-            w3 = b[j + 4] - lu[8, j] * x
+            w0, w1, w2, w3 = sweep_row_44(lu, b, j, 1, w0 * lu[4, j], w1, w2, w3, b[j + 4])
         if stop < hi:  # the last four rows are still to do
             b[n - 4], b[n - 3], b[n - 2], b[n - 1] = w0, w1, w2, w3
     for j in range(max(p + 4, stop + 1), hi + 1):  # the last four rows

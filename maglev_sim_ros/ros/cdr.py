@@ -53,28 +53,32 @@ _POSE_SCALE = struct.Struct('<10d')  # position, orientation, scale
 _COLOR_LIFE = struct.Struct('<4fiI?')  # color, lifetime, frame_locked
 
 
-class _Writer:
-    """Append CDR fields to a bytearray, aligned from where it starts."""
+def _string(s: str) -> bytes:
+    """Return the CDR string ``s`` from a 4-byte aligned start: length with the NUL, bytes, NUL."""
+    b = s.encode()
+    return _U32.pack(len(b) + 1) + b + b'\x00'
 
-    def __init__(self, start: bytes = b''):
-        """Start with ``start`` (its length counts for nothing in the alignment)."""
-        self.buf = bytearray(start)
-        self._base = len(start)
+
+class _Writer:
+    """Append CDR fields to a bytearray, aligned from its start."""
+
+    def __init__(self):
+        """Start empty (its start is 4-byte aligned in the message)."""
+        self.buf = bytearray()
 
     def align(self, n: int) -> None:
         """Pad to a multiple of ``n`` bytes from the start."""
-        self.buf += _ZEROS[:-(len(self.buf) - self._base) % n]
+        self.buf += _ZEROS[:-len(self.buf) % n]
 
     def u32(self, v: int) -> None:
         """Append a ``uint32`` (a length or a count)."""
         self.align(4)
         self.buf += _U32.pack(v)
 
-    def string(self, s: bytes) -> None:
-        """Append ``s``: its length with the terminating NUL, its bytes, the NUL."""
-        self.u32(len(s) + 1)
-        self.buf += s
-        self.buf += b'\x00'
+    def string(self, s: str) -> None:
+        """Append the CDR string ``s`` (:func:`_string`)."""
+        self.align(4)
+        self.buf += _string(s)
 
 
 def _tail(text: str) -> bytes:
@@ -86,28 +90,22 @@ def _tail(text: str) -> bytes:
     """
     w = _Writer()
     w.u32(0)  # colors
-    w.string(b'')  # texture_resource
+    w.string('')  # texture_resource
     w.align(4)
     w.buf += _STAMP.pack(0, 0)  # texture: header (stamp, frame_id), format, data
-    w.string(b'')
-    w.string(b'')
+    w.string('')
+    w.string('')
     w.u32(0)
     w.u32(0)  # uv_coordinates
-    w.string(text.encode())
-    w.string(b'')  # mesh_resource
-    w.string(b'')  # mesh_file: filename, data
+    w.string(text)
+    w.string('')  # mesh_resource
+    w.string('')  # mesh_file: filename, data
     w.u32(0)
     w.buf += b'\x00'  # mesh_use_embedded_materials
     return bytes(w.buf)
 
 
 _NO_TEXT_TAIL = _tail('')
-
-
-def _string(s: str) -> bytes:
-    """Return the CDR string ``s`` from a 4-byte aligned start."""
-    b = s.encode()
-    return _U32.pack(len(b) + 1) + b + b'\x00'
 
 
 def encode_marker_array(markers, frame_id: str, stamp_ns: int, lifetime_ns: int) -> bytes:
