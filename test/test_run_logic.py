@@ -115,8 +115,9 @@ def test_run_stats_keep_the_peaks_and_a_digest_of_every_output():
     assert (stats.min_gap, stats.max_gap) == (0.0095, 0.0121)
     again = RunStats()
     for out in steps:
-        again.track(out, gmax=float(out.gap.max()))
+        again.track(out, (float(out.gap.min()), float(out.gap.max())))  # as the node does
     assert again.digest == stats.digest and len(stats.digest) == 16
+    assert (again.peak_acc, again.min_gap, again.max_gap) == (0.4, 0.0095, 0.0121)
     steps[1].per_magnet[0] = np.nextafter(1.5, 2.0)  # one bit of one output differs
     other = RunStats()
     for out in steps:

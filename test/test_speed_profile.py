@@ -89,6 +89,32 @@ def test_a_position_profile_from_standstill_to_standstill_is_followed_within_lim
         assert v[k] == pytest.approx(p.speed_at(xq), abs=2e-3)
 
 
+def test_the_target_is_the_profile_a_step_ahead_under_the_braking_curve():
+    """
+    ``target(x)``: the profile's speed at ``x`` plus its segment's acceleration times dt.
+
+    Where a later point is near, the braking curve to it instead; beyond the last point,
+    the last speed. By time and by position, at and between the points and before 0.
+    """
+    dt = 0.01
+    by_time = SpeedFollower(SpeedProfile('time_s', [0, 10, 20, 30], [0, 20, 20, 5]),
+                            2.0, 1.0, dt)
+    for x, want in ((-1.0, 0.0 + 2.0 * dt), (0.0, 2.0 * dt), (4.0, 8.0 + 2.0 * dt),
+                    (10.0, 20.0), (15.0, 20.0), (31.0, 5.0), (1e9, 5.0)):
+        assert by_time.target(x) == pytest.approx(want, rel=1e-12), x
+    # at 24 s the profile is at 14 m/s, falling 1.5 m/s^2 to 5 m/s at 30 s, faster than
+    # the 1 m/s^2 allowed: the braking curve to that point gives 5 + 1 (30 - 24)
+    assert by_time.target(24.0) == pytest.approx(11.0, rel=1e-12)
+    by_pos = SpeedFollower(SpeedProfile('position_m', [0, 100, 200], [10, 20, 0]), 1.0,
+                           1.0, dt)
+    a0 = (20.0 ** 2 - 10.0 ** 2) / 200.0  # the first segment's acceleration
+    assert by_pos.target(50.0) == pytest.approx(math.sqrt(250.0) + a0 * dt, rel=1e-12)
+    # 150 m: the profile says sqrt(200) m/s, falling at 2 m/s^2; braking at 1 m/s^2 to
+    # 0 at 200 m allows sqrt(2 * 1 * 50)
+    assert by_pos.target(150.0) == pytest.approx(10.0, rel=1e-12)
+    assert by_pos.target(250.0) == 0.0
+
+
 def test_braking_starts_early_enough_for_a_later_point():
     """
     A profile that drops from 30 to 10 m/s at once at 1000 m.

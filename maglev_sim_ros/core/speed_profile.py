@@ -95,10 +95,13 @@ class SpeedProfile:
 
         Constant acceleration between points, the last point's speed beyond it.
         """
+        if x >= self._points[0][-1]:
+            return self._points[1][-1]
+        return self.speed_in(self.segment(x), x)
+
+    def speed_in(self, k: int, x: float) -> float:
+        """Return the speed (m/s) at ``x`` (m or s) on segment ``k`` (:meth:`speed_at`)."""
         at, sp = self._points
-        if x >= at[-1]:
-            return sp[-1]
-        k = self.segment(x)
         x0, v0, v1 = at[k], sp[k], sp[k + 1]
         f = (x - x0) / (at[k + 1] - x0) if x > x0 else 0.0
         if self.by_position:
@@ -207,15 +210,15 @@ class SpeedFollower:
         braking curves to the later points.
         """
         p, at = self.profile, self._at
-        v = p.speed_at(x)
         k = bisect.bisect_right(at, x)  # the first point after x
-        if k < len(at):
-            v = max(v + self._acc[max(k - 1, 0)] * self.dt, 0.0)
+        if k < len(at):  # on segment k - 1 (0 before the first point): speed_at's
+            v = max(p.speed_in(max(k - 1, 0), x) + self._acc[max(k - 1, 0)] * self.dt, 0.0)
             if p.by_position:
                 v = min(v, math.sqrt(max(self._suffix[k] - 2.0 * self._d * x, 0.0)))
             else:
                 v = min(v, self._suffix[k] - self._d * x)
-        return v
+            return v
+        return p.speed_at(x)
 
     def next_speed(self, t: float, travelled: float, v: float) -> float:
         """

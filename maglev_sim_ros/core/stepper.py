@@ -148,12 +148,12 @@ def step_weights(sim) -> laws.StepWeights:
     return ga.newmark.step_weights(ga.alpha_m, ga.alpha_f)
 
 
-def checked_speed(speed, guideway: GuidewayModel, dt: float) -> float:
+def checked_speed(speed, limit: float, dt: float) -> float:
     """
     Return ``speed`` (m/s) as a float, or raise :class:`StepInputError`.
 
-    It must be a finite number >= 0 and at most what ``guideway`` steps reliably at steps
-    of ``dt`` (s).
+    It must be a finite number >= 0 and at most ``limit`` (m/s), what the guideway steps
+    reliably at steps of ``dt`` (s).
     """
     try:
         v = float(speed)
@@ -161,7 +161,6 @@ def checked_speed(speed, guideway: GuidewayModel, dt: float) -> float:
         raise StepInputError(f'speed must be a number in m/s, got {speed!r}') from None
     if not math.isfinite(v) or v < 0.0:
         raise StepInputError(f'speed must be finite and >= 0 m/s, got {speed!r}')
-    limit = guideway.max_speed(dt)
     if v > limit:
         raise StepInputError(f'speed {v:g} m/s exceeds what this guideway model steps '
                              f'reliably at dt = {dt:g} s: {limit:g} m/s')
@@ -281,7 +280,7 @@ class CoupledStepper:
         if s0 is not None:
             self.s_start = float(s0)
         if speed is not None:
-            self._v_init = checked_speed(speed, self.guideway, self.dt)
+            self._v_init = checked_speed(speed, self.guideway_speed_limit, self.dt)
         self.t = 0.0
         self.s = self.s_start
         self._s_comp = 0.0
@@ -367,7 +366,7 @@ class CoupledStepper:
                 raise StepInputError(str(exc)) from None
         else:
             n_clipped = 0
-        V1 = self.V if speed is None else checked_speed(speed, self.guideway, self.dt)
+        V1 = self.V if speed is None else checked_speed(speed, self.guideway_speed_limit, self.dt)
         dt = self.dt
         A = (V1 - self.V) / dt
         # position by compensated (Kahan) summation: exact to round-off over long runs, so

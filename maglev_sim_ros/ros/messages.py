@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from array import array
 from dataclasses import dataclass
+import functools
 import math
 import struct
 
@@ -394,17 +395,24 @@ def outputs_finite(out) -> bool:
 
     ``out`` is the core's :class:`~maglev_sim_ros.core.stepper.StepOutputs`.
 
-    One sum over everything (the per-magnet arrays are one array, ``per_magnet``): NaN or
+    One dot product over everything (the per-magnet arrays are one array, ``per_magnet``;
+    a BLAS dot with ones costs a quarter of ``ndarray.sum`` on the hot path): NaN or
     infinity anywhere makes it non-finite (so would values near 1e308, which are a
     diverged state anyway).
     """
+    flat = out.per_magnet.reshape(-1)
     total = (out.t + out.position + out.speed + out.longitudinal_acceleration
              + out.car_body_acceleration + out.car_body_pitch_acceleration
              + out.midspan_displacement)
-    return math.isfinite(_add_reduce(out.per_magnet, None) + total)
+    return math.isfinite(flat.dot(_ones(flat.shape[0])) + total)
 
 
-_add_reduce = np.add.reduce  # ndarray.sum without its Python-level wrapper
+@functools.lru_cache(maxsize=8)
+def _ones(n: int) -> np.ndarray:
+    """Return ``n`` ones (read only): the weights of :func:`outputs_finite`'s sum."""
+    w = np.ones(n)
+    w.flags.writeable = False
+    return w
 
 
 # ---------------------------------------------------------------------------- commands

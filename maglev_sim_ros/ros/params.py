@@ -17,6 +17,7 @@ guideway, irregularity) comes from the scenario file named by ``scenario``.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+import functools
 import math
 from typing import Any, Callable, Mapping
 
@@ -314,7 +315,7 @@ class SimSettings:
         """Return the limit on speed decreases in force, m/s^2 (``max_acceleration`` for 0)."""
         return self.max_deceleration or self.max_acceleration
 
-    @property
+    @functools.cached_property  # read for every step's stamp
     def dt_ns(self) -> int:
         """Return the time step in integer nanoseconds."""
         return int(round(self.dt * 1e9))

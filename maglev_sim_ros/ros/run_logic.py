@@ -202,10 +202,6 @@ class CommandPolicy:
         return None
 
 
-_min_reduce = np.minimum.reduce  # ndarray.min/max without their Python-level wrappers
-_max_reduce = np.maximum.reduce
-
-
 class RunStats:
     """
     The run's peaks and digest, from each step's outputs (SI units).
@@ -223,19 +219,18 @@ class RunStats:
         self.max_gap = -math.inf
         self._digest = hashlib.sha256()
 
-    def track(self, out, gmax: float | None = None) -> None:
-        """Take in one step's outputs; ``gmax``: their largest gap if already known (m)."""
+    def track(self, out, gaps: tuple[float, float] | None = None) -> None:
+        """Take in one step's outputs; ``gaps``: their smallest and largest gap if known (m)."""
         acc = abs(out.car_body_acceleration)
         if acc > self.peak_acc:
             self.peak_acc = acc
-        gap = out.gap
-        gmin = float(_min_reduce(gap))
-        if gmin < self.min_gap:
-            self.min_gap = gmin
-        if gmax is None:
-            gmax = float(_max_reduce(gap))
-        if gmax > self.max_gap:
-            self.max_gap = gmax
+        if gaps is None:
+            g = out.gap.tolist()
+            gaps = (min(g), max(g))
+        if gaps[0] < self.min_gap:
+            self.min_gap = gaps[0]
+        if gaps[1] > self.max_gap:
+            self.max_gap = gaps[1]
         self._digest.update(out.per_magnet)  # every per-magnet output, read in place
 
     @property

@@ -246,14 +246,14 @@ class MaglevSimNode(Node):
         self.ramp.follow(self.stepper.t, self.stepper.s, self._speed_now)
         speed = self.ramp.next_speed(self._speed_now, st.max_acceleration, st.dt,
                                      st.deceleration)
-        out, gmax, fault = step_or_fault(self, currents, speed)
+        out, gaps, fault = step_or_fault(self, currents, speed)
         if fault:
             return self._on_fault(fault)
         self._speed_now = out.speed
         self.steps_total += 1
         if out.currents_clipped:
             self.counters['currents_clipped'] += out.currents_clipped
-        self._stats.track(out, gmax)
+        self._stats.track(out, gaps)
         if self.stepper.n_steps % st.publish_every == 0:
             self._publish_state(out)
         else:  # /clock every step, the state topics every publish_every-th

@@ -18,7 +18,6 @@ import math
 import sys
 import time
 
-import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.serialization import deserialize_message
@@ -261,7 +260,9 @@ def freeze_start_up_objects() -> int:
 
 def step_or_fault(node, currents, speed):
     """
-    Run one core step of ``node``; return ``(outputs, largest gap in m, fault text)``.
+    Run one core step of ``node``; return ``(outputs, gap extremes, fault text)``.
+
+    The extremes are the smallest and the largest gap (m), ``(0.0, 0.0)`` after a fault.
 
     The fault text is empty after a good step; otherwise it names the fault and the
     matching counter has been raised. A command the core refuses is counted and the step
@@ -272,31 +273,32 @@ def step_or_fault(node, currents, speed):
         out = node.loop.step(currents, speed=speed)
     except StepInputError as exc:  # checked before; keep running on the built-in law
         if currents is None:  # not the currents: a speed the core refuses is a fault
-            return None, 0.0, f'step input refused: {exc}'
+            return None, _NO_GAPS, f'step input refused: {exc}'
         c['commands_rejected'] += 1
         node.get_logger().error(f'step input refused: {exc}',
                                 throttle_duration_sec=LOG_THROTTLE)
         return step_or_fault(node, None, speed)
     except GapClosedError as exc:
         c['contact_events'] += 1
-        return None, 0.0, f'contact: {exc}'
+        return None, _NO_GAPS, f'contact: {exc}'
     except SimulationError as exc:
         c['divergence_events'] += 1
-        return None, 0.0, f'diverged: {exc}'
+        return None, _NO_GAPS, f'diverged: {exc}'
     except Exception as exc:  # anything else the core raises must not end the node
-        return None, 0.0, f'core error: {type(exc).__name__}: {exc}'
+        return None, _NO_GAPS, f'core error: {type(exc).__name__}: {exc}'
     if not m.outputs_finite(out):
         c['divergence_events'] += 1
-        return None, 0.0, f'diverged: non-finite output at t = {out.t:.6f} s'
-    gmax = float(_max_reduce(out.gap))
+        return None, _NO_GAPS, f'diverged: non-finite output at t = {out.t:.6f} s'
+    gaps = out.gap.tolist()  # Python floats: min and max a third of NumPy's reduce
+    gmax = max(gaps)
     if gmax > node.settings.max_gap:
         c['divergence_events'] += 1
-        return None, 0.0, (f'diverged: gap {gmax * 1e3:.3f} mm > max_gap at t = '
-                           f'{out.t:.6f} s (levitation lost)')
-    return out, gmax, ''
+        return None, _NO_GAPS, (f'diverged: gap {gmax * 1e3:.3f} mm > max_gap at t = '
+                                f'{out.t:.6f} s (levitation lost)')
+    return out, (min(gaps), gmax), ''
 
 
-_max_reduce = np.maximum.reduce  # ndarray.max without its Python-level wrapper
+_NO_GAPS = (0.0, 0.0)
 
 
 def run_summary(node) -> dict:
