@@ -654,6 +654,40 @@ def test_the_service_poller_answers_and_survives_a_callback_that_raises(peer):
         server.destroy_node()
 
 
+def test_the_service_poller_answers_a_burst_in_one_visit_up_to_its_limit(peer):
+    """
+    Five requests sent at once to one service: a visit answers up to ``max_per_service``.
+
+    With the limit 3 no visit answers more than 3, some visit more than 1 (the burst is
+    not spread over five visits, 50 ms apart in the node), and all five are answered.
+    """
+    from maglev_sim_ros.ros.fast_wait import ServicePoller
+    with pytest.raises(ValueError, match='max_per_service'):
+        ServicePoller(peer.node, None, max_per_service=0)
+    server = rclpy.create_node('burst_server', context=peer.ctx)
+    try:
+        def ok(_request, response):
+            response.success = True
+            return response
+        server.create_service(Trigger, 'burst', ok)
+        poller = ServicePoller(server, SingleThreadedExecutor(context=peer.ctx),
+                               max_per_service=3)
+        cli = peer.node.create_client(Trigger, 'burst')
+        peer.spin_until(cli.service_is_ready, 30, 'the burst service')
+        futures = [cli.call_async(Trigger.Request()) for _ in range(5)]
+        peer.spin_for(0.5)  # the five requests reach the server
+        per_visit = []
+        end = time.monotonic() + 20.0
+        while not all(f.done() for f in futures) and time.monotonic() < end:
+            per_visit.append(poller.poll())
+            peer.ex.spin_once(timeout_sec=0.02)
+        assert all(f.done() and f.result().success for f in futures)
+        assert sum(per_visit) == poller.served == 5
+        assert max(per_visit) == 3, per_visit
+    finally:
+        server.destroy_node()
+
+
 # ---------------------------------------------------------------------------- realtime
 def test_a_realtime_run_summarises_its_lateness_in_bounded_memory(peer):
     p = peer.sim(duration=0.5)

@@ -63,12 +63,17 @@ class ServicePoller:
     """
 
     def __init__(self, node, executor, executor_period: float = 1.0,
-                 log_throttle: float = 1.0):
+                 log_throttle: float = 1.0, max_per_service: int = 10):
         """
         Serve ``node``'s services, and run ``executor`` every ``executor_period`` (s).
 
-        A callback that raises is logged at most every ``log_throttle`` s.
+        Each visit answers up to ``max_per_service`` waiting requests of each service (a
+        client's burst is answered at once; one that never stops cannot hold the step
+        loop). A callback that raises is logged at most every ``log_throttle`` s.
         """
+        if max_per_service < 1:
+            raise ValueError(f'max_per_service must be >= 1, got {max_per_service!r}')
+        self._max = int(max_per_service)
         self._node = node
         self._executor = executor
         self._period = executor_period
@@ -85,25 +90,29 @@ class ServicePoller:
 
     def poll(self) -> int:
         """
-        Answer at most one waiting request of each service; return how many.
+        Answer the waiting requests, up to ``max_per_service`` of each service; how many.
 
         The callbacks run here, synchronously, as the executor runs them. One that raises
         is logged and its request left unanswered (the client times out); the run goes on.
         """
         served = 0
         for srv in self._node.services:
-            with srv.handle:
-                taken = srv.handle.service_take_request(srv.srv_type.Request)
-            if taken is None or taken[1] is None:
-                continue
-            request, header = taken
-            try:
-                srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
-            except Exception as exc:  # a callback's fault must not end the run
-                self._node.get_logger().error(
-                    f'service {srv.service_name}: {type(exc).__name__}: {exc}',
-                    throttle_duration_sec=self._throttle)
-                continue
-            served += 1
+            for _ in range(self._max):
+                with srv.handle:
+                    taken = srv.handle.service_take_request(srv.srv_type.Request)
+                if taken is None or taken[1] is None:
+                    break
+                served += self._answer(srv, *taken)
         self.served += served
         return served
+
+    def _answer(self, srv, request, header) -> int:
+        """Run ``srv``'s callback on ``request`` and send its response; 1, or 0 if it raised."""
+        try:
+            srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+        except Exception as exc:  # a callback's fault must not end the run
+            self._node.get_logger().error(
+                f'service {srv.service_name}: {type(exc).__name__}: {exc}',
+                throttle_duration_sec=self._throttle)
+            return 0
+        return 1
