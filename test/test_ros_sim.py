@@ -654,6 +654,47 @@ def test_the_service_poller_answers_and_survives_a_callback_that_raises(peer):
         server.destroy_node()
 
 
+def test_a_binding_that_takes_bytes_only_is_given_copies_and_every_message_counts(peer):
+    """
+    The node's publishing path with a ``publish_raw`` that refuses a ``bytearray``.
+
+    The node in this process, two state publications: the first bytearray is refused (by
+    the loop's call, then by ``_send``'s, which installs the copying path), then that
+    topic's binding gets the serialized message as ``bytes`` both times, the subscriber
+    receives it, and every state topic is counted twice.
+    """
+    from rclpy.parameter import Parameter
+    from maglev_sim_ros.ros.sim_node import MaglevSimNode
+    node = MaglevSimNode(context=peer.ctx, parameter_overrides=[
+        Parameter('mode', value='fast'), Parameter('duration', value=0.01)])
+    try:
+        real, got, refused = node._publish_raw['magnet_states'], [], []
+
+        def bytes_only(data):
+            if not isinstance(data, bytes):
+                refused.append(type(data))
+                raise TypeError('bytes only')
+            got.append(data)
+            real(data)
+        node._publish_raw['magnet_states'] = bytes_only
+        received = []
+        peer.node.create_subscription(JointState, 'magnet_states', received.append,
+                                      qos_profile_sensor_data)
+        peer.spin_until(lambda: node.count_subscribers('magnet_states') > 0, 30,
+                        'the subscriber')
+        before = dict(node._published)
+        for _ in range(2):
+            node._publish_state(node.stepper.out)
+        wire = dict(node.wire.buffers)['magnet_states']
+        assert refused == [bytearray] * 2 and got == [bytes(wire)] * 2
+        assert {k: node._published[k] - before[k] for k in m.STATE_TOPICS} == dict.fromkeys(
+            m.STATE_TOPICS, 2)
+        peer.spin_until(lambda: len(received) == 2, 30, 'both messages')
+        assert list(received[0].position) == list(node.stepper.out.gap)
+    finally:
+        node.destroy_node()
+
+
 def test_the_service_poller_answers_a_burst_in_one_visit_up_to_its_limit(peer):
     """
     Five requests sent at once to one service: a visit answers up to ``max_per_service``.

@@ -187,15 +187,16 @@ class CompiledBackend:
             z, z if st._smooth else st.irregularity.dz_dX(step.s1 + st.offsets), step.V1,
             st.guideway.V if st.momentum else step.V1,
             currents if use_currents else self._no_currents, use_currents, F)
-        status = int(ints[0])
+        status, iterations, clipped, unconverged, _ = ints.tolist()  # Python ints at once
         if status != compiled.OK:
             raise self._error(status, t1)
         self._spare_v = (st.q, st.qd, st.qdd)
-        n_clip = step.n_given + int(ints[2])
-        self._F = st.commit(step, (q1, qd1, qdd1), F, int(ints[1]), not ints[3], n_clip)
-        st.out.irregularity[:] = z
+        n_clip = step.n_given + clipped
+        self._F = st.commit(step, (q1, qd1, qdd1), F, iterations, not unconverged, n_clip)
+        if not st._smooth:  # a smooth guideway's stays zero
+            st.out.irregularity[:] = z
         mid = float(self._mid[0] if op.has_mid else st.guideway.midspan_displacement(st.u))
-        fill_scalar_outputs(st, n_clip, int(ints[1]), mid)
+        fill_scalar_outputs(st, n_clip, iterations, mid)
 
     def _error(self, status: int, t1: float):
         """Return the stepper's error for a status of :func:`compiled.advance` at ``t1`` (s)."""

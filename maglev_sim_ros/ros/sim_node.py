@@ -55,8 +55,8 @@ from .sim_pacing import Pacing, SKIP
 from .sim_parts import (bad_parameter, build_stepper, COUNTERS, declare_parameters,
                         diagnostics_values, EXIT_FAULT, HOUSEKEEPING_PERIOD, Intake,
                         LOG_THROTTLE, NODE_NAME, print_summary, raw_publish,
-                        recording_metadata, run_summary, speed_ramp, STARTUP_TIMEOUT,
-                        step_or_fault)
+                        recording_metadata, run_summary, sending_bytes, speed_ramp,
+                        STARTUP_TIMEOUT, step_or_fault)
 from .sim_recording import NodeRecording
 from ..core.params import ParameterError
 from ..core.sensed_loop import SensedLoop
@@ -141,9 +141,8 @@ class MaglevSimNode(Node):
         try:
             self._publish_raw[key](data)
         except TypeError:  # a binding that takes bytes only: copy from now on
-            send = self._publish_raw[key]
-            self._publish_raw[key] = lambda b: send(bytes(b))
-            self._publish_raw[key](data)
+            self._publish_raw[key] = send = sending_bytes(self._publish_raw[key])
+            send(data)
         self._published[key] += 1
 
     def stamp_ns(self) -> int:
@@ -153,19 +152,20 @@ class MaglevSimNode(Node):
     def _publish_state(self, out) -> None:
         """Publish (and record) the state messages of ``out``; their answer is now due."""
         stamp_ns = self.stamp_ns()
-        # pre-serialized messages: the same bytes on the wire as message objects would
-        # give, a third of the cost
-        order = self.wire.fill(self.loop.sensed_out, stamp_ns)  # what controllers see
-        if self.recording.recorder is None:
-            for key, data in order:
-                self._send(key, data)
-        else:
-            sent = 0
-            try:
-                for key, data in order:
-                    self._send(key, data)
-                    sent += 1
-            finally:  # what was published, also when shutdown interrupts the step
+        # pre-serialized (the bytes message objects would give, a third of the cost), of
+        # what controllers see
+        order = self.wire.fill(self.loop.sensed_out, stamp_ns)
+        raw, count, sent = self._publish_raw, self._published, 0
+        try:
+            for key, data in order:  # _send's work, inline: six messages every step
+                try:
+                    raw[key](data)
+                    count[key] += 1
+                except TypeError:
+                    self._send(key, data)  # a binding that takes bytes only
+                sent += 1
+        finally:  # what was published, also when shutdown interrupts the step
+            if self.recording.recorder is not None:
                 self.recording.write_state(sent, stamp_ns)
         self.sensing_topics.after_state(out, stamp_ns)
         self.lockstep.published(stamp_ns)

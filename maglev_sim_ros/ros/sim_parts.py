@@ -363,8 +363,13 @@ def raw_publish(pub):
     """
     raw = getattr(getattr(pub, 'handle', None), 'publish_raw', None)
     if raw is None:  # an rclpy without it: the public path, which wants bytes
-        return lambda data: pub.publish(bytes(data))
+        return sending_bytes(pub.publish)
     return raw
+
+
+def sending_bytes(send):
+    """Return ``send`` taking a copy as ``bytes`` of what it is given (a ``bytearray``)."""
+    return lambda data: send(bytes(data))
 
 
 def sleep_until(t: float) -> None:
