@@ -212,22 +212,31 @@ def _assemble(ts, runs, crows, ccols, cs, kl, ku, lu):
 
 
 @jit
-def _build(tcoef, bcoef, zz, V, src, crows, ccols, extra, runs, where, scratch, out,
+def _build(tcoef, bcoefs, motion, src, crows, ccols, extra, runs, where, scratch, out,
            do_kernel):
     """
     Do the compiled part of :meth:`AffineOperator.entry`.
 
-    ``where = (offsets, x_mid, geo, elem_dofs, joint_nodes, r_idx, node_x, (xi1, V1))``:
-    the rows' points and layout, the joints' place and the speed at the step's end;
-    ``scratch = (cols, ts, ridx, rpsi)``; ``out`` (:class:`Buffers`): the templates (if
-    ``do_kernel``), the corrections' values (joints', then the ``extra`` bearings'; 5
-    rows, the kernel's four and ``S``), ``S`` factored from both ends with the twist in
-    the middle of the magnets' rows (:mod:`.twisted_band`), the twist, ``Fg`` and the
-    rows. Returns the factorisation's growth (-1: a zero pivot).
+    ``motion = (V, xi, s_frame, s1, V1)``: the speed (m/s) and the joints' place (elements)
+    at ``t_{n+af}``, where the frame is (m), and the position and speed at the step's end
+    (m, m/s); ``bcoefs``: the joint table's two pieces (:class:`~.mem_patch.PatchTable`);
+    ``where = (offsets, x_mid, geo, elem_dofs, joint_nodes, r_idx, node_x)``: the rows'
+    points (``x_mid`` written here) and layout, ``geo = (x0, h, n_el, m, N_s, L, centre of
+    piece 0, of piece 1)``; ``scratch = (cols, ts, ridx, rpsi)``; ``out``
+    (:class:`Buffers`): the templates (if ``do_kernel``), the corrections' values
+    (joints', then the ``extra`` bearings'; 5 rows, the kernel's four and ``S``), ``S``
+    factored from both ends with the twist in the middle of the magnets' rows
+    (:mod:`.twisted_band`), the twist, ``Fg`` and the rows. Returns the factorisation's
+    growth (-1: a zero pivot).
     """
     tpl, cvals, lu, twist, Fg, idx, vals, riu, rvu, mid_idx, mid_vals = out
-    offsets, x_mid, geo, el, jn, r_idx, node_x, end_motion = where
-    xi1, V1 = end_motion[0], end_motion[1]
+    offsets, x_mid, geo, el, jn, r_idx, node_x = where
+    V, xi, s_frame, s1, V1 = motion
+    h, L = geo[1], geo[5]
+    x_mid[0] = (math.floor(s1 / L) + 0.5) * L - s1  # its span's middle, from the car body
+    xi1 = xi - (s1 - s_frame) / h  # the joints' place at the step's end
+    side = 0 if xi < 0.0 else 1
+    bcoef, zz = bcoefs[side], (xi - geo[6 + side]) / 0.25  # the table's piece and variable
     cols, ts, ridx, rpsi = scratch
     _frame_rows(offsets, 0, geo, el, jn, r_idx, node_x, xi1, idx, vals)
     _frame_rows(offsets, 1, geo, el, jn, r_idx, node_x, xi1, ridx, rpsi)
@@ -321,7 +330,8 @@ class AffineOperator:
         self.table = PatchTable.of(blocks)
         self._bcoef = tuple(np.ascontiguousarray(c.reshape(-1, 3, 5, 49))
                             for _, c in self.table.pieces)
-        self._geo = np.array([gw.x0, gw.h, gw.n_el, gw.m, gw.N_s], dtype=float)
+        self._geo = np.array([gw.x0, gw.h, gw.n_el, gw.m, gw.N_s, gw.L,
+                              *(c for c, _ in self.table.pieces)], dtype=float)
         self._layouts = {}
         self._piv = np.zeros(0, dtype=np.int32)
         self._no_extra = np.zeros((5, 0))
@@ -329,7 +339,6 @@ class AffineOperator:
         self._tpl = None
         self._scratch = {}
         self._scratch_entries = {}
-        self._end_motion = np.zeros(2)  # the joints' place and the speed at the step's end
         nm = self._n_magnets = len(st.offsets)
         self._x_mid = np.zeros(1)
         self._work = (np.zeros((nm, self.n)), np.zeros(self.tM.shape, order='F'),
@@ -348,7 +357,7 @@ class AffineOperator:
         if hit is None or hit[0] is not layout:
             r, j = np.divmod(layout.blk_flat, self.n)
             where = (self.st.offsets, self._x_mid, self._geo, layout.elem_dofs,
-                     layout.joint_nodes, layout.r_idx, self.gw.node_x, self._end_motion)
+                     layout.joint_nodes, layout.r_idx, self.gw.node_x)
             hit = (layout, np.ascontiguousarray(layout.blk_src, dtype=np.int64),
                    (j + r - self.ku).astype(np.int64), j.astype(np.int64), where)
             self._layouts[layout.n0] = hit
@@ -419,14 +428,10 @@ class AffineOperator:
         else:
             extra = self._no_extra
         bufs, do_kernel = self._buffers(V, len(crows), kept)
-        s1, V1 = end
-        self._x_mid[0] = (math.floor(s1 / gw.L) + 0.5) * gw.L - s1
-        em = self._end_motion
-        em[0], em[1] = kin.xi - (float(s1) - gw.s) / gw.h, V1
-        side = 0 if kin.xi < 0.0 else 1
-        zz = (kin.xi - self.table.pieces[side][0]) / 0.25
-        growth = _build(self.tcoef, self._bcoef[side], zz, V, src, crows, ccols, extra,
-                        layout.tpl_runs, where, self._work, bufs[1], do_kernel)
+        growth = _build(self.tcoef, self._bcoef, (V, kin.xi, gw.s, float(end[0]),
+                                                  float(end[1])),
+                        src, crows, ccols, extra, layout.tpl_runs, where, self._work, bufs[1],
+                        do_kernel)
         if not 0.0 <= growth <= twisted_band.MAX_MULTIPLIER:
             self.n_declined += 1
             return None
