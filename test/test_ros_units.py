@@ -133,12 +133,21 @@ def test_step_messages_share_one_stamp_and_carry_the_outputs(outputs):
 
 
 def test_non_finite_outputs_are_detected(outputs):
-    saved = outputs.gap[3]
+    # the first and the last per-magnet row (through the flat view), and a scalar
+    for row, k, bad in (('gap', 3, math.nan), ('irregularity', 7, math.inf)):
+        saved = getattr(outputs, row)[k]
+        try:
+            getattr(outputs, row)[k] = bad
+            assert not m.outputs_finite(outputs), row
+        finally:
+            getattr(outputs, row)[k] = saved
+    saved = outputs.midspan_displacement
     try:
-        outputs.gap[3] = math.nan
+        outputs.midspan_displacement = -math.inf
         assert not m.outputs_finite(outputs)
     finally:
-        outputs.gap[3] = saved
+        outputs.midspan_displacement = saved
+    assert m.outputs_finite(outputs)
 
 
 def test_non_finite_outputs_are_detected_in_every_field(outputs):

@@ -58,7 +58,8 @@ class StepOutputs:
     ``t`` (s), ``position`` (m, car-body centre along the line), ``speed`` (m/s),
     ``longitudinal_acceleration`` (m/s^2). ``currents_clipped``: entries clipped this step.
     ``per_magnet``: the eight per-magnet arrays as the rows of one array (in the order of
-    :attr:`PER_MAGNET`), so that a check of them all is one reduction.
+    :attr:`PER_MAGNET`), so that a check of them all is one reduction; ``flat``: the same
+    values as one row (a view).
     """
 
     PER_MAGNET = ('gap', 'gap_rate', 'magnet_velocity', 'magnet_acceleration', 'current',
@@ -66,10 +67,11 @@ class StepOutputs:
     __slots__ = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
                  'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
                  'midspan_displacement', 'currents_clipped', 'newton_iterations',
-                 'per_magnet') + PER_MAGNET
+                 'per_magnet', 'flat') + PER_MAGNET
 
     def __init__(self):
-        self.per_magnet = np.zeros((len(self.PER_MAGNET), N_MAGNETS))
+        self.flat = np.zeros(len(self.PER_MAGNET) * N_MAGNETS)
+        self.per_magnet = self.flat.reshape(len(self.PER_MAGNET), N_MAGNETS)
         for name, row in zip(self.PER_MAGNET, self.per_magnet):
             setattr(self, name, row)
         for name in ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
@@ -83,7 +85,7 @@ class StepOutputs:
         """Return a copy as plain Python values (lists for the per-magnet arrays)."""
         out = {}
         for name in self.__slots__:
-            if name == 'per_magnet':
+            if name in ('per_magnet', 'flat'):
                 continue
             v = getattr(self, name)
             out[name] = v.tolist() if isinstance(v, np.ndarray) else v

@@ -395,12 +395,12 @@ def outputs_finite(out) -> bool:
 
     ``out`` is the core's :class:`~maglev_sim_ros.core.stepper.StepOutputs`.
 
-    One dot product over everything (the per-magnet arrays are one array, ``per_magnet``;
-    a BLAS dot with ones costs a quarter of ``ndarray.sum`` on the hot path): NaN or
+    One dot product over everything (the per-magnet arrays are one array, ``flat``; a
+    BLAS dot with ones costs a quarter of ``ndarray.sum`` on the hot path): NaN or
     infinity anywhere makes it non-finite (so would values near 1e308, which are a
     diverged state anyway).
     """
-    flat = out.per_magnet.reshape(-1)
+    flat = out.flat
     total = (out.t + out.position + out.speed + out.longitudinal_acceleration
              + out.car_body_acceleration + out.car_body_pitch_acceleration
              + out.midspan_displacement)
