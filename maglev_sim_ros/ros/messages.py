@@ -325,8 +325,10 @@ class SerializedStepMessages:
 
         The hot path of every step: one statement per stamp and per run of values, as a
         hand-written fill would be (a loop over the table costs a quarter more per step).
-        Per-magnet runs are set by slice, scalars by index (a slice assignment of a float
-        costs four times as much), negated by their sign (exact: a sign flip).
+        Per-magnet runs are copied through a ``memoryview`` of their bytes (half the cost
+        of a NumPy slice assignment; the view is NumPy's where the wire's byte order is
+        not the machine's), scalars set by index (a slice assignment of a float costs four
+        times as much), negated by their sign (exact: a sign flip).
         """
         env = {'_pack': self._STAMP.pack_into, '_order': self._order}
         body = ['    sec, nsec = divmod(stamp_ns, 1_000_000_000)']
@@ -334,7 +336,8 @@ class SerializedStepMessages:
             env[f'_b{k}'] = buf
             body.append(f'    _pack(_b{k}, {at}, sec, nsec)')
         for k, (view, source, sign) in enumerate(arrays + scalars):
-            env[f'_v{k}'] = view
+            env[f'_v{k}'] = (memoryview(view).cast('B').cast('d')  # native: memoryview's
+                             if view.size > 1 and view.dtype.isnative else view)
             if view.size > 1 and sign != 1.0:
                 raise NotImplementedError(f'{source}: a negated per-magnet channel')
             where, minus = ('[:]' if view.size > 1 else '[0]'), ('-' if sign < 0 else '')
