@@ -336,8 +336,8 @@ class SerializedStepMessages:
             env[f'_b{k}'] = buf
             body.append(f'    _pack(_b{k}, {at}, sec, nsec)')
         for k, (view, source, sign) in enumerate(arrays + scalars):
-            env[f'_v{k}'] = (memoryview(view).cast('B').cast('d')  # native: memoryview's
-                             if view.size > 1 and view.dtype.isnative else view)
+            native = view.size > 1 and view.dtype.isnative  # the wire's byte order is ours
+            env[f'_v{k}'] = memoryview(view).cast('B').cast('d') if native else view
             if view.size > 1 and sign != 1.0:
                 raise NotImplementedError(f'{source}: a negated per-magnet channel')
             where, minus = ('[:]' if view.size > 1 else '[0]'), ('-' if sign < 0 else '')
@@ -399,7 +399,7 @@ def outputs_finite(out) -> bool:
     ``out`` is the core's :class:`~maglev_sim_ros.core.stepper.StepOutputs`.
 
     One dot product over everything (the per-magnet arrays are one array, ``flat``; a
-    BLAS dot with ones costs a quarter of ``ndarray.sum`` on the hot path): NaN or
+    BLAS dot with ones costs a third of ``ndarray.sum`` on the hot path): NaN or
     infinity anywhere makes it non-finite (so would values near 1e308, which are a
     diverged state anyway).
     """

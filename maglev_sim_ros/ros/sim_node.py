@@ -152,8 +152,8 @@ class MaglevSimNode(Node):
     def _publish_state(self, out) -> None:
         """Publish (and record) the state messages of ``out``; their answer is now due."""
         stamp_ns = self.stamp_ns()
-        # pre-serialized (the bytes message objects would give, a third of the cost), of
-        # what controllers see
+        # what controllers see, pre-serialized: the bytes message objects would give, at
+        # a third of the cost
         order = self.wire.fill(self.loop.sensed_out, stamp_ns)
         raw, count, sent = self._publish_raw, self._published, 0
         try:
