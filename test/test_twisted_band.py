@@ -78,6 +78,37 @@ def test_a_windowed_solve_is_the_whole_solution_there_and_touches_nothing_else(
     assert np.abs(y - ref).max() <= 1e-14 * np.abs(ref).max()
 
 
+@pytest.mark.parametrize('p', [0, 100, N - 4])
+def test_one_substitution_of_two_eliminated_right_hand_sides_solves_their_sum(p):
+    """
+    Eliminating is linear, as the step kernel needs.
+
+    A full right-hand side ``r`` is eliminated once and its solution substituted on a
+    window only (from a copy); a windowed one ``d`` is eliminated, added and the sum
+    substituted over the whole mesh: ``S^-1 (r + d)``.
+    """
+    ab, _ = _band(seed=4)
+    lu, _ = _factored(ab, p)
+    rng = np.random.default_rng(5)
+    r = rng.normal(size=N)
+    first, last = (40, 70) if p > 70 else (120, 160)
+    d = np.zeros(N)
+    d[first:last + 1] = rng.normal(size=last + 1 - first)
+    y = r.copy()
+    tb.eliminate(lu, p, y, 0, N - 1)
+    lo, hi = min(first, p), max(last, p + 3)
+    c = np.full(N, np.nan)  # the window's copy: rows outside are not read
+    c[lo:hi + 1] = y[lo:hi + 1]
+    tb.substitute(lu, p, c, first, last)
+    ref_r = sl.solve_banded((4, 4), ab, r)
+    assert np.abs(c[first:last + 1] - ref_r[first:last + 1]).max() <= 1e-14 * np.abs(ref_r).max()
+    ref = sl.solve_banded((4, 4), ab, r + d)
+    tb.eliminate(lu, p, d, first, last)
+    u = d + y
+    tb.substitute(lu, p, u, 0, N - 1)
+    assert np.abs(u - ref).max() <= 1e-14 * np.abs(ref).max()
+
+
 def test_the_compliance_is_n_transpose_s_inverse_n():
     ab, dense = _band(seed=4)
     p = tb.choose_twist(N, 90, 130)

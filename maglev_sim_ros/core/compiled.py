@@ -132,7 +132,8 @@ class Workspace(NamedTuple):
     """
     The kernel's scratch arrays, and where it reports its status.
 
-    ``t`` (``4 n``), ``x0`` (``n``, left holding the free response), ``work``
+    ``t`` (``4 n``), ``x0`` (``n``, left holding the free response, or with the twisted
+    factors its eliminated form, :func:`_free_solve`), ``work``
     (:func:`work_size`), ``ints`` (``[status, iterations, clipped, unconverged, magnet of
     the smallest gap]``) and ``mid`` (1: the mid-span displacement, m).
     """
@@ -272,8 +273,35 @@ def _solve(op, b, first, last):
 
 
 @jit_inline
+def _free_solve(op, x0, c):
+    """
+    Solve the free response ``S x0 = r`` (``r`` given in ``x0``); return where it is known.
+
+    The one-way factors: the whole solve, in place; returns ``x0``. The twisted factors:
+    ``x0`` is only eliminated (:func:`.twisted_band.eliminate`), and the guideway update
+    adds the magnet forces' eliminated part and substitutes once for both; the solution
+    is substituted on the magnets' rows alone, in ``c`` (scratch of ``n``), which is
+    returned. That is one substitution over the mesh a step instead of two.
+    """
+    p = op.twist[0]
+    if p < 0:
+        _solve(op, x0, 0, x0.shape[0] - 1)
+        return x0
+    twisted_band.eliminate(op.lu, p, x0, 0, x0.shape[0] - 1)
+    first, last = twisted_band.rows_of(op.idx, op.vals)
+    for i in range(min(first, p), max(last, p + 3) + 1):
+        c[i] = x0[i]
+    twisted_band.substitute(op.lu, p, c, first, last)
+    return c
+
+
+@jit_inline
 def _guideway_free_response(w, mw, op, old, sp):
-    """Write the guideway's history right-hand side into ``sp.x0`` and solve it with ``S``."""
+    """
+    Write the guideway's history right-hand side into ``sp.x0`` and solve it with ``S``.
+
+    Returns the vector holding the free response on the magnets' rows (:func:`_free_solve`).
+    """
     u, ud, udd, gm = old.u, old.ud, old.udd, old.gm
     n = u.shape[0]
     t, x0 = sp.t, sp.x0
@@ -307,7 +335,7 @@ def _guideway_free_response(w, mw, op, old, sp):
             parts_matvec2_add(op.TK, op.TK, op.runs, kl, ku, u, tC, x0, -w.af)
             sparse_matvec2_add(op.crows, op.ccols, op.cvals[2], op.cvals[2], u, tC, x0,
                                -w.af)
-    _solve(op, x0, 0, n - 1)
+    return _free_solve(op, x0, tC)  # tC is free once the products are done
 
 
 @jit_inline
@@ -412,7 +440,9 @@ def _guideway_update(w, mw, op, old, new, inp, sp):
     Write the guideway's new state into ``new``; return the sum of ``u1`` and ``ud1``.
 
     ``u1 = x0 + S^-1 N F`` (a second solve, which costs what reading a stored ``S^-1 N``
-    would and keeps the cached operator a third smaller), then its rates (Newmark) or
+    would and keeps the cached operator a third smaller; with the twisted factors the
+    forces' part is only eliminated, added to the eliminated ``x0`` and the sum
+    substituted once, :func:`_free_solve`), then its rates (Newmark) or
     momentum, rate and force vector (momentum scheme). The sum is the caller's finiteness
     check.
     """
@@ -428,10 +458,16 @@ def _guideway_update(w, mw, op, old, new, inp, sp):
                 u1[idx[k, p]] += vals[k, p] * F[k]
                 first = min(first, idx[k, p])
                 last = max(last, idx[k, p])
-    _solve(op, u1, first, last)
+    tw = op.twist[0]
+    if tw < 0:
+        _solve(op, u1, first, last)
+    else:  # S^-1 (r + N F) from the eliminated r in x0 (_free_solve): one substitution
+        twisted_band.eliminate(op.lu, tw, u1, first, last)
     total = 0.0
     for i in range(n):
         u1[i] += sp.x0[i]
+    if tw >= 0:
+        twisted_band.substitute(op.lu, tw, u1, 0, n - 1)
     if not mw.use:
         for i in range(n):
             ud1[i], udd1[i] = newmark_rates(w, u1[i], u[i], ud[i], udd[i])
@@ -550,14 +586,15 @@ def advance(*f):
         *f[_B11:_E11])
     ints, F = sp.ints, inp.F
     nm = F.shape[0]
-    _guideway_free_response(w, mw, op, st0, sp)
+    xf = _guideway_free_response(w, mw, op, st0, sp)  # the free response at the magnets
     J = sp.work[:nm * nm].reshape((nm, nm))
     vec = sp.work[nm * nm:nm * nm + N_WORK_VECTORS * nm].reshape((N_WORK_VECTORS, nm))
     w0, y0, vh, ah, h, y, wd = vec[0], vec[1], vec[2], vec[3], vec[8], vec[9], vec[13]
     for k in range(nm):
         s = 0.0
         for p in range(op.idx.shape[1]):
-            s += op.vals[k, p] * sp.x0[op.idx[k, p]]
+            if op.vals[k, p] != 0.0:  # (a row's unused entries: index 0, weight 0)
+                s += op.vals[k, p] * xf[op.idx[k, p]]
         w0[k] = s
     _vehicle_free_response(w, veh, st0, st1, y0, vh, ah)
     status, it, n_clip, converged = _newton(w, fl, cg, ns, veh, op, sp, inp, vec, J)

@@ -239,9 +239,27 @@ def solve(lu, p, b, first, last, lo, hi):
 
     ``b`` is zero outside rows ``first .. last``; ``x`` is valid on rows ``lo .. hi`` (the
     substitution stops there), and rows outside ``min(first, lo, p) .. max(last, hi, p +
-    3)`` are not touched. The whole solve: ``(0, n - 1, 0, n - 1)``.
+    3)`` are not touched. The whole solve: ``(0, n - 1, 0, n - 1)``. It is
+    :func:`eliminate` then :func:`substitute`.
+    """
+    eliminate(lu, p, b, first, last)
+    substitute(lu, p, b, lo, hi)
+
+
+@jit
+def eliminate(lu, p, b, first, last):
+    """
+    Eliminate ``b`` (zero outside ``first .. last``) in place: :func:`solve`'s first half.
+
+    Linear in ``b``: the eliminated sum of two right-hand sides is the sum of their
+    eliminated forms (to round-off), and :func:`substitute` of that sum solves for it.
     """
     _forward(lu, p, b, first, last)
+
+
+@jit
+def substitute(lu, p, b, lo, hi):
+    """Substitute ``x`` on rows ``lo .. hi`` from an eliminated ``b``: :func:`solve`'s end."""
     _block(lu, p, b)
     if lo < p:
         _backward_above(lu, p, b, lo)
