@@ -148,9 +148,13 @@ def test_the_coupled_model_stands_still_at_zero_speed():
     """
     st = make_stepper(BASE.with_values(**{'simulation.speed': 0.0}))
     g0 = st.out.gap.copy()
+    moved = 0.0
     for _ in range(300):
         out = st.step()
-    np.testing.assert_allclose(out.gap, g0, rtol=0, atol=1e-12)
+        moved = max(moved, float(np.abs(out.gap - g0).max()))
+    # every step within 5e-12 m (5e-10 of the gap): the start's round-off, measured
+    # 1.2e-12 to 1.4e-12 m at most (steps 50-300), 1e-13 m after 1 000 steps
+    assert moved < 5e-12, moved
     assert abs(out.car_body_acceleration) < 1e-9 and st.s == st.s_start
     assert st.n_operator_reuses == 299
 
