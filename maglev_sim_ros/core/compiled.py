@@ -115,16 +115,6 @@ def _magnet_law(fl, cg, h, yd, ydd, inp, i_out, clipped, Fh, dF_dh, dF_dy, a0, a
 
 
 @jit_inline
-def _solve(op, b, first, last):
-    """Solve ``S x = b`` in place, ``b`` zero outside rows ``first .. last``."""
-    p = op.twist[0]
-    if p >= 0:
-        twisted_band.solve(op.lu, p, b, first, last, 0, b.shape[0] - 1)
-    else:
-        band_lu_solve(op.lu, op.kl, op.ku, op.piv, b, first)
-
-
-@jit_inline
 def _free_solve(op, x0, c):
     """
     Solve the free response ``S x0 = r`` (``r`` given in ``x0``); return where it is known.
@@ -137,7 +127,7 @@ def _free_solve(op, x0, c):
     """
     p = op.twist[0]
     if p < 0:
-        _solve(op, x0, 0, x0.shape[0] - 1)
+        band_lu_solve(op.lu, op.kl, op.ku, op.piv, x0, 0)
         return x0
     twisted_band.eliminate(op.lu, p, x0, 0, x0.shape[0] - 1)
     first, last = twisted_band.rows_of(op.idx, op.vals)
@@ -312,7 +302,7 @@ def _guideway_update(w, mw, op, old, new, inp, sp):
                 last = max(last, idx[k, p])
     tw = op.twist[0]
     if tw < 0:
-        _solve(op, u1, first, last)
+        band_lu_solve(op.lu, op.kl, op.ku, op.piv, u1, first)
     else:  # S^-1 (r + N F) from the eliminated r in x0 (_free_solve): one substitution
         twisted_band.eliminate(op.lu, tw, u1, first, last)
     total = 0.0

@@ -211,8 +211,9 @@ class SpeedFollower:
         """
         p, at = self.profile, self._at
         k = bisect.bisect_right(at, x)  # the first point after x
-        if k < len(at):  # on segment k - 1 (0 before the first point): speed_at's
-            v = max(p.speed_in(max(k - 1, 0), x) + self._acc[max(k - 1, 0)] * self.dt, 0.0)
+        if k < len(at):
+            seg = max(k - 1, 0)  # speed_at's segment (0 before the first point)
+            v = max(p.speed_in(seg, x) + self._acc[seg] * self.dt, 0.0)
             if p.by_position:
                 v = min(v, math.sqrt(max(self._suffix[k] - 2.0 * self._d * x, 0.0)))
             else:
