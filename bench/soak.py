@@ -3,8 +3,10 @@ Benchmark: a long ``sim`` run in fast mode with recording on, its memory sampled
 
 Runs ``sim`` (mode fast, 300 km/h by default or ``--speed-profile``, every topic at
 ``--publish-rate`` Hz, recording every message to an MCAP file) for ``--duration``
-simulated seconds (default 3600), reads the node's resident memory (``VmRSS`` of
-``/proc/<pid>/status``) every ``--sample`` wall seconds, and prints one JSON line:
+simulated seconds (default 3600), reads the resident memory (``VmRSS`` of
+``/proc/<pid>/status``) of the node and of its core process (the fast-mode pipeline's
+worker, its child) every ``--sample`` wall seconds, their sum being the figure, and prints
+one JSON line:
 ``rss_growth_mb``, the largest RSS after ``--from-s`` simulated seconds (default 300,
 minute 5; at most half the run) minus the RSS then (target < 20 MB), the RSS at the
 start, then and at the end, the real-time factor, and the messages published against
@@ -37,6 +39,24 @@ def rss_mb(pid):
     return None
 
 
+def worker_pids(pid):
+    """Return the pids of ``pid``'s children that run the core's loop process."""
+    found = []
+    for d in os.listdir('/proc'):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f'/proc/{d}/stat', encoding='ascii', errors='replace') as fh:
+                ppid = int(fh.read().rsplit(')', 1)[1].split()[1])
+            with open(f'/proc/{d}/cmdline', 'rb') as fh:
+                cmd = fh.read()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and b'maglev_sim_ros.core.loop_process' in cmd:
+            found.append(int(d))
+    return found
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--duration', type=float, default=3600.0, help='simulated seconds')
@@ -61,10 +81,14 @@ def main():
         out_lines = []
         reader = threading.Thread(target=lambda: out_lines.extend(proc.stdout), daemon=True)
         reader.start()
+        workers = []
         while proc.poll() is None:
             r = rss_mb(proc.pid)
+            if not workers:
+                workers = worker_pids(proc.pid)
+            w = [rss_mb(pid) for pid in workers]
             if r is not None:
-                samples.append((time.perf_counter() - t0, r))
+                samples.append((time.perf_counter() - t0, r + sum(x for x in w if x)))
             time.sleep(args.sample)
         reader.join(10.0)
         err = proc.stderr.read()
@@ -92,6 +116,7 @@ def main():
         'bench': 'soak', 'sim_seconds': args.duration, 'publish_rate_hz': args.publish_rate,
         'speed_profile': args.speed_profile or None, 'wall_s': round(wall, 1),
         'real_time_factor': summary.get('real_time_factor'),
+        'pipeline': summary.get('pipeline'),
         'rss_start_mb': round(samples[0][1], 1) if samples else None,
         'rss_at_from_mb': None if at_from is None else round(at_from, 1),
         'rss_end_mb': round(samples[-1][1], 1) if samples else None,

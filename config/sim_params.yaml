@@ -8,6 +8,7 @@ maglev_sim:
     solver: mem                     # (ro) mem (moving frame, infinite line) | fem (needs duration > 0)
     kernel: auto                    # (ro) auto | numba (compiled step) | numpy (reference)
     mode: realtime                  # (ro) realtime | lockstep | fast
+    pipeline: auto                  # (ro) fast: auto | always | never (the core in a process of its own, one step ahead)
     controller: internal            # internal | external (lockstep needs external)
     duration: 0.0                   # (ro) s of sim time, then exit; 0 = until stopped
     speed: 83.33333333333333        # m/s initial; at run time: target speed

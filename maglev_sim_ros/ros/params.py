@@ -31,6 +31,7 @@ TIMEOUT_POLICIES = ('internal', 'hold', 'stop')
 FAULT_POLICIES = ('', 'stop', 'reset', 'exit')
 SOLVERS = ('mem', 'fem')
 KERNELS = ('auto', 'numba', 'numpy')
+PIPELINES = ('auto', 'always', 'never')
 
 DEFAULT_SPEED = 300.0 / 3.6  # m/s, the Shanghai scenario's 300 km/h
 
@@ -155,6 +156,11 @@ SIM_PARAMETERS = (
                   "'fem' land-fixed (needs duration > 0)", True, _choice(SOLVERS)),
     ParameterSpec('kernel', 'auto', "the step's algebra: 'numba' compiled, 'numpy' the "
                   "reference path, 'auto' numba where installed", True, _choice(KERNELS)),
+    ParameterSpec('pipeline', 'auto', "fast mode: 'auto' steps the core in a process of its "
+                  'own, one step ahead, while the node publishes, in runs of 5 s or more (or '
+                  "unbounded) without recording; 'always' in every fast run; 'never' in the "
+                  "node's process. Only with ideal sensors and coils, on Linux x86-64 with 2 "
+                  'CPUs or more', True, _choice(PIPELINES)),
     ParameterSpec('mode', 'realtime', "'realtime' paced to the wall clock, 'lockstep' one "
                   "step per external command, 'fast' as fast as possible", True,
                   _choice(MODES)),
@@ -309,6 +315,7 @@ class SimSettings:
     scene_exaggeration: float = 1000.0
     max_deceleration: float = 0.0
     speed_profile: Any = None  # a core.speed_profile.SpeedProfile, or None
+    pipeline: str = 'auto'
 
     @property
     def deceleration(self) -> float:

@@ -50,6 +50,7 @@ class SensingTopics:
             topics.update(SCENE_TOPIC)
         self._scene = scene.SceneBuilder(exaggeration=st.scene_exaggeration)
         self._next_scene = 0.0
+        self._pending = False  # a scene is due and waits for the pipeline's snapshot
         self._q_start = node.stepper.q.copy()  # the static equilibrium the scene draws from
         for key, (name, mtype) in topics.items():
             node.publishers_by_key[key] = node.create_publisher(mtype, name, qos)
@@ -66,10 +67,29 @@ class SensingTopics:
                 emit('truth_' + key, data, stamp_ns)
         if self._period:
             now = time.perf_counter()
-            if now >= self._next_scene:
-                self._next_scene = now + self._period
-                if (self.node.recording.recorder is None
-                        and self.node.publishers_by_key['scene'].get_subscription_count() == 0):
-                    return  # nobody to draw for
-                snap = scene.snapshot(self.node.stepper, self._q_start)
-                emit('scene', self._scene.serialized(snap, stamp_ns), stamp_ns)
+            if now >= self._next_scene or self._pending:
+                if not self._pending:
+                    self._next_scene = now + self._period
+                    if (self.node.recording.recorder is None and self.node.publishers_by_key[
+                            'scene'].get_subscription_count() == 0):
+                        return  # nobody to draw for
+                source = self._source()
+                self._pending = source is None
+                if source is not None:
+                    snap = scene.snapshot(source, self._q_start)
+                    emit('scene', self._scene.serialized(snap, stamp_ns), stamp_ns)
+
+    def _source(self):
+        """
+        Return what the scene is drawn from: the node's stepper, or the pipeline's snapshot.
+
+        With the core in a process of its own (:mod:`.sim_pipeline`) the snapshot comes with
+        a later step: None until then (the scene is drawn when it arrives).
+        """
+        pipe = self.node.pipe
+        if pipe is None:
+            return self.node.stepper
+        source, pipe.scene = pipe.scene, None
+        if source is None:
+            pipe.want_scene()
+        return source

@@ -2,7 +2,8 @@
 ``sim``: the maglev simulator node (node name ``maglev_sim``).
 
 Thin by design: parameters become a core scenario once (:mod:`.params`), the core stepper
-(:mod:`maglev_sim_ros.core.stepper`) does every step, :mod:`.messages` converts its outputs.
+(:mod:`maglev_sim_ros.core.stepper`) does every step, here or, in fast mode, in a process of
+its own one step ahead (:mod:`.sim_pipeline`), :mod:`.messages` converts its outputs.
 The run-time rules are plain classes of :mod:`.run_logic` (command timeouts, speed ramp,
 lockstep bookkeeping, pause/reset, statistics) and :mod:`.sim_recording` (the recording);
 what lives here is the plumbing: pacing (realtime by absolute deadlines, fast, lockstep),
@@ -37,7 +38,6 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -47,16 +47,17 @@ from std_srvs.srv import Trigger
 
 from . import messages as m
 from .fast_wait import ServicePoller, SubscriptionWaiter
-from .params import check_runtime_change, runtime_settings, settings_from_values
+from .params import runtime_settings, settings_from_values
 from .qos import CLOCK_QOS, command_qos, RELIABLE, state_qos
 from .run_logic import CommandPolicy, Lockstep, RunControl, RunStats
 from .sensing_topics import SensingTopics
 from .sim_pacing import Pacing, SKIP
-from .sim_parts import (bad_parameter, build_stepper, COUNTERS, declare_parameters,
-                        diagnostics_values, EXIT_FAULT, HOUSEKEEPING_PERIOD, Intake,
-                        LOG_THROTTLE, NODE_NAME, print_summary, raw_publish,
-                        recording_metadata, run_summary, sending_bytes, speed_ramp,
-                        STARTUP_TIMEOUT, step_or_fault)
+from .sim_parts import (bad_parameter, build_stepper, check_parameters, COUNTERS,
+                        declare_parameters, diagnostics_values, EXIT_FAULT,
+                        HOUSEKEEPING_PERIOD, Intake, LOG_THROTTLE, NODE_NAME, print_summary,
+                        raw_publish, recording_metadata, run_summary, sending_bytes,
+                        speed_ramp, STARTUP_TIMEOUT, step_or_fault)
+from .sim_pipeline import start_pipeline
 from .sim_recording import NodeRecording
 from ..core.params import ParameterError
 from ..core.sensed_loop import SensedLoop
@@ -73,7 +74,7 @@ class MaglevSimNode(Node):
         self.stepper = build_stepper(st)
         # sensors and coils around the stepper (core/sensed_loop.py; ideal: the stepper)
         self.loop = SensedLoop(self.stepper, st.sensor, st.actuator)
-        self._speed_limit = self.stepper.guideway_speed_limit
+        self.pipe = start_pipeline(self)  # fast mode: the core in a process of its own
         self.wire = m.SerializedStepMessages()  # the state messages, serialized (CDR)
         sqos = state_qos(st.mode)
         self.publishers_by_key = {
@@ -101,7 +102,7 @@ class MaglevSimNode(Node):
                                      ('resume', ctl.request_resume, self._resumed),
                                      ('step', ctl.request_step, self._resumed)):
             self.create_service(Trigger, name, _trigger(request, after))
-        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_on_set_parameters_callback(lambda params: check_parameters(self, params))
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.waiter = SubscriptionWaiter(
             self, [self.command_subscription, self.speed_subscription])
@@ -210,21 +211,6 @@ class MaglevSimNode(Node):
         if not self.control.paused:  # resumed: the deadlines restart from now
             self.pacing.reanchor()
 
-    def _check_parameters(self, params):
-        """Accept or refuse a run-time parameter change (on-set callback), with a reason."""
-        target = self.ramp.target  # a speed set in the same call is the new target
-        for p in params:
-            if p.name == 'speed' and isinstance(p.value, float):
-                target = p.value
-        for p in params:
-            reason = check_runtime_change(p.name, p.value, self.settings, target)
-            if not reason and p.name == 'max_speed' and p.value > self._speed_limit:
-                reason = (f'max_speed: must be <= {self._speed_limit:g} m/s, the fastest the '
-                          f'solver steps at this dt')
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
-
     def _apply_parameters(self, params):
         """Apply accepted changes: a new target speed, new run options."""
         for p in params:
@@ -250,15 +236,19 @@ class MaglevSimNode(Node):
         if fault:
             return self._on_fault(fault)
         self._speed_now = out.speed
+        self._took(out, gaps)
+        return True
+
+    def _took(self, out, gaps) -> None:
+        """Count, track and publish a good step's outputs ``out`` (gap extremes ``gaps``)."""
         self.steps_total += 1
         if out.currents_clipped:
             self.counters['currents_clipped'] += out.currents_clipped
         self._stats.track(out, gaps)
-        if self.stepper.n_steps % st.publish_every == 0:
+        if self.stepper.n_steps % self.settings.publish_every == 0:
             self._publish_state(out)
         else:  # /clock every step, the state topics every publish_every-th
             self._publish_clock()
-        return True
 
     def _on_fault(self, what: str) -> bool:
         """Apply the fault policy (reset, exit or stop) to the fault ``what``; False."""
@@ -279,7 +269,7 @@ class MaglevSimNode(Node):
         """Reset the run to the static equilibrium: sim time restarts at 0."""
         # the recording's log time goes on, so that the file stays in time order
         self.recording.restart_time(self.stamp_ns() + self.settings.dt_ns)
-        self.loop.reset()
+        (self.pipe or self.loop).reset()
         self.counters['resets'] += 1
         self.control.fault = ''
         self._speed_now = self.ramp.target = self.stepper.out.speed
@@ -317,6 +307,8 @@ class MaglevSimNode(Node):
         self._executor.add_node(self)
         self.service_poller = ServicePoller(self, self._executor)
         self.pacing.start(self.settings.mode)
+        if self.pipe is not None:
+            self.pipe.start()
         self._publish_state(self.stepper.out)
         self._publish_diagnostics()
         # the first command's timeout counts from now
@@ -346,7 +338,7 @@ class MaglevSimNode(Node):
                 once = True
             currents = pace(now, once)
             if currents is not SKIP:
-                self._do_step(currents)
+                self.pipe.step(currents, once) if self.pipe else self._do_step(currents)
         self._wall_running = time.perf_counter() - t_start
         if self.context.ok():
             self._publish_diagnostics()
@@ -358,6 +350,12 @@ class MaglevSimNode(Node):
     def close_recording(self) -> None:
         """Finish the recording file (summary, indexes, statistics); idempotent."""
         self.recording.close()
+
+    def destroy_node(self) -> None:
+        """Stop the core's process, if any, then destroy the node."""
+        if self.pipe is not None:
+            self.pipe.close()
+        super().destroy_node()
 
     def summary(self) -> dict:
         """Return what the run did: counters, real-time factor, peaks (SI units)."""

@@ -18,13 +18,13 @@ import math
 import sys
 import time
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64, Float64MultiArray
 
 from . import messages as m
-from .params import SIM_PARAMETERS
+from .params import check_runtime_change, SIM_PARAMETERS
 from .run_logic import SpeedRamp
 from .sim_recording import TIME_NOTE
 from ..core.params import ParameterError
@@ -258,11 +258,30 @@ def freeze_start_up_objects() -> int:
     return gc.get_freeze_count()
 
 
-def step_or_fault(node, currents, speed):
+def check_parameters(node, params):
+    """Accept or refuse ``node``'s run-time parameter changes (on-set callback), with a reason."""
+    target = node.ramp.target  # a speed set in the same call is the new target
+    for p in params:
+        if p.name == 'speed' and isinstance(p.value, float):
+            target = p.value
+    for p in params:
+        reason = check_runtime_change(p.name, p.value, node.settings, target)
+        limit = node.stepper.guideway_speed_limit
+        if not reason and p.name == 'max_speed' and p.value > limit:
+            reason = (f'max_speed: must be <= {limit:g} m/s, the fastest the solver steps at '
+                      f'this dt')
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
+    return SetParametersResult(successful=True)
+
+
+def step_or_fault(node, currents, speed, step=None):
     """
     Run one core step of ``node``; return ``(outputs, gap extremes, fault text)``.
 
-    The extremes are the smallest and the largest gap (m), ``(0.0, 0.0)`` after a fault.
+    ``step(currents, speed=...)`` makes the step (default ``node.loop.step``; the pipeline's
+    takes the step in flight). The extremes are the smallest and the largest gap (m),
+    ``(0.0, 0.0)`` after a fault.
 
     The fault text is empty after a good step; otherwise it names the fault and the
     matching counter has been raised. A command the core refuses is counted and the step
@@ -270,14 +289,14 @@ def step_or_fault(node, currents, speed):
     """
     c = node.counters
     try:
-        out = node.loop.step(currents, speed=speed)
+        out = (step or node.loop.step)(currents, speed=speed)
     except StepInputError as exc:  # checked before; keep running on the built-in law
         if currents is None:  # not the currents: a speed the core refuses is a fault
             return None, _NO_GAPS, f'step input refused: {exc}'
         c['commands_rejected'] += 1
         node.get_logger().error(f'step input refused: {exc}',
                                 throttle_duration_sec=LOG_THROTTLE)
-        return step_or_fault(node, None, speed)
+        return step_or_fault(node, None, speed, step)
     except GapClosedError as exc:
         c['contact_events'] += 1
         return None, _NO_GAPS, f'contact: {exc}'
@@ -313,7 +332,8 @@ def run_summary(node) -> dict:
         max_car_body_acceleration_m_s2=stats.peak_acc, min_gap_m=stats.min_gap,
         max_gap_m=stats.max_gap, max_lateness_ms=node.pacing.max_lateness * 1e3,
         max_command_wait_ms=node.lockstep.max_wait * 1e3, fault=node.control.fault,
-        digest=stats.digest)
+        digest=stats.digest,
+        pipeline='on' if node.pipe is not None else f'off ({node.pipeline_note})')
     out.update(node.counters)
     pubs = node.publishers_by_key
     out['published'] = {pubs[k].topic_name: n for k, n in node._published.items()}
