@@ -25,10 +25,12 @@ def run_sim(params, domain_id, helpers=(), timeout=600):
     Run ``sim`` with ``params`` (dict) beside ``helpers`` (argv lists); its summary dict.
 
     ``BENCH_KERNEL`` (environment) sets the ``kernel`` parameter: ``numpy`` measures the
-    NumPy path beside the compiled one.
+    NumPy path beside the compiled one. ``BENCH_PIPELINE`` sets ``pipeline``: ``never``
+    measures fast mode with the core in the node's process.
     """
-    if os.environ.get('BENCH_KERNEL'):
-        params = {**params, 'kernel': os.environ['BENCH_KERNEL']}
+    for var, name in (('BENCH_KERNEL', 'kernel'), ('BENCH_PIPELINE', 'pipeline')):
+        if os.environ.get(var):
+            params = {**params, name: os.environ[var]}
     e = env(domain_id)
     procs = [subprocess.Popen([str(BIN / h[0]), *h[1:]], env=e, stdin=subprocess.DEVNULL,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

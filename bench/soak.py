@@ -65,8 +65,11 @@ def main():
     p.add_argument('--from-s', type=float, default=300.0,
                    help='simulated seconds after which growth is measured')
     p.add_argument('--speed-profile', default='', help='a trip to follow instead')
+    p.add_argument('--pipeline', default='auto', choices=('auto', 'always', 'never'),
+                   help="the node's pipeline parameter (auto: off while recording)")
     args = p.parse_args()
-    params = {'mode': 'fast', 'duration': args.duration, 'publish_rate': args.publish_rate}
+    params = {'mode': 'fast', 'duration': args.duration, 'publish_rate': args.publish_rate,
+              'pipeline': args.pipeline}
     if args.speed_profile:
         params['speed_profile'] = args.speed_profile
     samples = []
