@@ -180,7 +180,8 @@ class LoopProcess:
         self.snapshot = None  # (q, field_x, field_w) of the last step that asked for one
         self._proc = subprocess.Popen(
             [sys.executable, '-m', 'maglev_sim_ros.core.loop_process', str(self._fd)],
-            stdin=subprocess.PIPE, pass_fds=(self._fd,), start_new_session=True)
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,  # the caller's stdout is its own
+            pass_fds=(self._fd,), start_new_session=True)
         try:
             self._proc.stdin.write(pickle.dumps(spec))
             self._proc.stdin.close()
