@@ -132,3 +132,27 @@ def test_pause_single_steps_resume_and_reset_take_whole_steps_from_the_pipeline(
     rc, out, _ = peer.stop(p, timeout=20.0)
     s = summary_of(out)
     assert rc == 0 and s['pipeline'] == 'on' and s['faults'] == 0
+
+
+def test_the_pipeline_applies_to_long_unrecorded_fast_runs_with_ideal_sensing():
+    from maglev_sim_ros.core.sensed_loop import SensedLoop
+    from maglev_sim_ros.core.simulation import make_stepper
+    from maglev_sim_ros.ros.params import settings_from_values
+    from maglev_sim_ros.ros.sim_pipeline import pipeline_use
+
+    stepper = make_stepper(settings_from_values({}).scenario)
+
+    def use(**values):
+        st = settings_from_values({'mode': 'fast', **values})
+        return pipeline_use(st, SensedLoop(stepper, st.sensor, st.actuator))
+
+    assert use() == (True, '') and use(duration=5.0) == (True, '')
+    assert use(duration=4.9) == (False, 'duration below 5 s')
+    assert use(record='/tmp/x.mcap') == (False, 'recording: its writer needs the second CPU')
+    assert use(duration=1.0, record='/tmp/x.mcap', pipeline='always') == (True, '')
+    assert use(pipeline='never') == (False, 'pipeline never')
+    assert use(mode='realtime') == (False, 'mode realtime')
+    assert use(mode='lockstep', controller='external', pipeline='always') == (
+        False, 'mode lockstep')
+    assert use(**{'sensor.gap_noise_std': 1e-5}) == (False, 'sensors or coils not ideal')
+    assert use(**{'actuator.model': 'current_loop'}) == (False, 'sensors or coils not ideal')
