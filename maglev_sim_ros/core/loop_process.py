@@ -13,7 +13,11 @@ the same steps in one process (same code, same inputs, same start).
 
 The exchange is one block of shared memory (``memfd``, mapped by both): the caller writes
 the inputs, then the request's kind, then its sequence number; the worker waits for a new
-number, steps, writes the outputs, the status and last the number it answered. Both sides
+number, steps, writes the step's status, time, position, speed and step count, then the
+number as *early*, then the other outputs, then the number as *done*. The outputs go into
+one of two blocks by the number's parity, so the caller may submit the next step as soon as
+the early number is there (:meth:`LoopProcess.collect`'s ``then``) while it still copies
+this step's outputs: the worker overlaps the caller's copying too. Both sides
 wait by polling that number (a step is ~0.1 ms: a sleep or a semaphore would cost more
 than the wait), giving the CPU to any other runnable thread between polls
 (``sched_yield``); the worker falls back to sleeping 0.2 ms between polls after a few ms
@@ -377,7 +381,7 @@ def _publish_snapshot(head, flo, stepper, seq: int) -> None:
 
 def _publish_error(mm, head, exc) -> None:
     """Write ``exc`` as ``(class name, text)`` into the shared block."""
-    blob = pickle.dumps((type(exc).__name__, str(exc)))[:_N_ERR]
+    blob = pickle.dumps((type(exc).__name__, str(exc)[:_N_ERR // 8]))
     at = 8 * (_N_HEADER + _N_FLOATS)
     mm[at:at + len(blob)] = blob
     head[_ELEN] = len(blob)
