@@ -332,8 +332,7 @@ def run_summary(node) -> dict:
         max_car_body_acceleration_m_s2=stats.peak_acc, min_gap_m=stats.min_gap,
         max_gap_m=stats.max_gap, max_lateness_ms=node.pacing.max_lateness * 1e3,
         max_command_wait_ms=node.lockstep.max_wait * 1e3, fault=node.control.fault,
-        digest=stats.digest,
-        pipeline='on' if node.pipe is not None else f'off ({node.pipeline_note})')
+        digest=stats.digest, pipeline=pipeline_status(node))
     out.update(node.counters)
     pubs = node.publishers_by_key
     out['published'] = {pubs[k].topic_name: n for k, n in node._published.items()}
@@ -355,7 +354,12 @@ def diagnostics_values(node, real_time_factor: float) -> dict:
         max_command_wait_ms=node.lockstep.max_wait * 1e3,
         kernel_load_s=node.pacing.kernel_load_s, speed=node.stepper.V,
         target_speed=node.ramp.target, paused=ctl.paused, fault=ctl.fault,
-        recording=node.recording.status, record=st.record)
+        recording=node.recording.status, record=st.record, pipeline=pipeline_status(node))
+
+
+def pipeline_status(node) -> str:
+    """Return ``on`` where fast mode's pipeline steps ``node``'s core, else ``off (<why>)``."""
+    return 'on' if node.pipe is not None else f'off ({node.pipeline_note})'
 
 
 def print_summary(summary: dict) -> None:

@@ -53,7 +53,8 @@ summary.json
       from the last diagnostics message, 6 significant digits;
     - ``mode``, ``controller``, ``fault``, ``max_lateness_ms``, ``max_command_wait_ms``,
       every counter (``commands_received`` ... ``resets``), ``record`` (the file as the
-      node was given it) and ``recording`` (its status): from the last diagnostics message
+      node was given it), ``recording`` (its status) and ``pipeline`` (fast mode's core in
+      a process of its own: ``on``, or ``off (<why>)``): from the last diagnostics message
       (the node's final one, published when the run ends);
     - ``recorded``: the messages per topic in the file; ``published``: the same for the
       topics the node publishes (all but ``commands`` and ``speed_command``);
@@ -328,6 +329,7 @@ class Run:
                             if t.rsplit('/', 1)[-1] not in RECEIVED}
         out['record'] = last.get('record', '')
         out['recording'] = last.get('recording', '')
+        out['pipeline'] = last.get('pipeline', '')
         out['recorded'] = every
         # beyond the node's summary line
         out['duration_s'] = ((self.last_ns - self.first_ns) * 1e-9
