@@ -4,8 +4,9 @@ The parts of the ``sim`` node that are not its loop: set-up, command intake, sum
 :func:`declare_parameters` declares :data:`.params.SIM_PARAMETERS` on the node and refuses
 misspelt overrides, :func:`build_stepper` turns the settings into the core stepper,
 :class:`Intake` takes the ``commands`` and ``speed_command`` messages (recording them,
-checking them, counting refusals), :func:`step_or_fault` runs one core step and names its
-fault, :func:`run_summary` and :func:`print_summary` give the run's summary.
+checking them, counting refusals), :func:`check_parameters` accepts or refuses run-time
+parameter changes, :func:`step_or_fault` runs one core step and names its fault,
+:func:`run_summary` and :func:`print_summary` give the run's summary.
 """
 
 from __future__ import annotations
