@@ -2,8 +2,9 @@
 ``sim`` in fast mode with its core in a process of its own (``ros/sim_pipeline.py``).
 
 Real processes over Fast DDS, real MCAP files read back with the ``mcap`` library: the
-pipelined run must publish and record, bit for bit, what the node stepping the core itself
-does, and a core process that dies must be a counted fault, not the node's end.
+pipelined run must publish and record, every field of every message, what the node
+stepping the core itself does, and a core process that dies must be a counted fault, not
+the node's end.
 """
 
 import collections
