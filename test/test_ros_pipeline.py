@@ -96,12 +96,14 @@ def test_a_core_process_that_dies_is_a_fault_and_the_node_goes_on_stepping_itsel
     os.kill(workers[0], signal.SIGKILL)
     d = peer.wait_diag(lambda d: int(d['faults']) >= 1 and int(d['resets']) >= 1, 30,
                        'the fault and the reset')
-    assert 'core error' in d['fault'] or d['fault'] == ''
     steps = int(d['steps'])
     peer.wait_diag(lambda d: int(d['steps']) > steps + 500, 30, 'stepping again')
     assert p.poll() is None and _workers_of(p.pid) == []
-    rc, out, _ = peer.stop(p, timeout=20.0)
+    rc, out, err = peer.stop(p, timeout=20.0)
     assert rc == 0
+    # the fault named as the core's error, and the fall-back, in the node's log
+    assert 'core error: CoreProcessError: the core process ended during the step' in err, err
+    assert 'pipeline: fell back: the core process ended' in err, err
     s = summary_of(out)
     assert s['pipeline'].startswith('off (fell back: the core process ended')
     assert s['faults'] == 1 and s['resets'] >= 1

@@ -52,9 +52,7 @@ STEP, RESET, STOP = 1, 2, 3
 #: reply status
 OK, ERROR = 1, 2
 #: the scalar outputs copied each step, in this order
-SCALARS = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
-           'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
-           'midspan_displacement')
+SCALARS = StepOutputs.SCALARS
 #: the stepper's attributes copied each step (time s, position m, speed m/s, m/s^2)
 STEPPER_SCALARS = ('t', 's', 'V', 'A')
 
@@ -182,10 +180,14 @@ class LoopProcess:
         self.in_flight = False
         self.dead = ''  # why the process cannot be used any more
         self.snapshot = None  # (q, field_x, field_w) of the last step that asked for one
-        self._proc = subprocess.Popen(
-            [sys.executable, '-m', 'maglev_sim_ros.core.loop_process', str(self._fd)],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,  # the caller's stdout is its own
-            pass_fds=(self._fd,), start_new_session=True)
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, '-m', 'maglev_sim_ros.core.loop_process', str(self._fd)],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,  # the caller's stdout is its own
+                pass_fds=(self._fd,), start_new_session=True)
+        except OSError:
+            self.close()  # the shared block, with no worker to stop
+            raise
         try:
             self._proc.stdin.write(pickle.dumps(spec))
             self._proc.stdin.close()

@@ -31,9 +31,7 @@ from .actuator import Actuator, ActuatorParams, cascaded_voltage
 from .sensors import N_SIGNALS, SensorModel, SensorParams
 from .stepper import StepInputError, StepOutputs
 
-_SCALARS = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
-            'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
-            'midspan_displacement', 'currents_clipped', 'newton_iterations')
+_SCALARS = StepOutputs.SCALARS + ('currents_clipped', 'newton_iterations')
 
 
 class SensedLoop:

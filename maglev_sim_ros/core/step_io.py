@@ -64,6 +64,10 @@ class StepOutputs:
 
     PER_MAGNET = ('gap', 'gap_rate', 'magnet_velocity', 'magnet_acceleration', 'current',
                   'force', 'guideway_deflection', 'irregularity')
+    #: the scalar outputs (floats), in one order for everything that copies them
+    SCALARS = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
+               'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
+               'midspan_displacement')
     __slots__ = ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
                  'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
                  'midspan_displacement', 'currents_clipped', 'newton_iterations',
@@ -74,9 +78,7 @@ class StepOutputs:
         self.per_magnet = self.flat.reshape(len(self.PER_MAGNET), N_MAGNETS)
         for name, row in zip(self.PER_MAGNET, self.per_magnet):
             setattr(self, name, row)
-        for name in ('t', 'position', 'speed', 'longitudinal_acceleration', 'car_body_bounce',
-                     'car_body_pitch', 'car_body_acceleration', 'car_body_pitch_acceleration',
-                     'midspan_displacement'):
+        for name in self.SCALARS:
             setattr(self, name, 0.0)
         self.currents_clipped = 0
         self.newton_iterations = 0

@@ -100,11 +100,15 @@ def speed_ramp(st, position: float) -> SpeedRamp:
     return SpeedRamp(st.speed, trip, position)
 
 
+def stepper_travel(st):
+    """Return the route length (m) the settings ``st`` mesh: the land-fixed model's, else None."""
+    return st.max_speed * st.duration + st.scenario.guideway.L if st.solver == 'fem' else None
+
+
 def build_stepper(st):
     """Build the core stepper of the settings ``st``; ParameterError if it cannot be."""
-    travel = st.max_speed * st.duration + st.scenario.guideway.L if st.solver == 'fem' else None
     try:
-        stepper = make_stepper(st.scenario, travel, kernel=st.kernel)
+        stepper = make_stepper(st.scenario, stepper_travel(st), kernel=st.kernel)
     except ParameterError:
         raise
     except (ValueError, ImportError) as exc:

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from .sim_parts import LOG_THROTTLE, step_or_fault
+from .sim_parts import LOG_THROTTLE, step_or_fault, stepper_travel
 from ..core.loop_process import available, CoreProcessError, LoopProcess, LoopSpec
 
 #: s of sim time: shorter bounded runs step in the node's process
@@ -69,9 +69,8 @@ def start_pipeline(node):
     node.pipeline_note = why
     if not use:
         return None
-    travel = st.max_speed * st.duration + st.scenario.guideway.L if st.solver == 'fem' else None
     try:
-        return PipelinedStepping(node, LoopSpec(st.scenario, travel, st.kernel))
+        return PipelinedStepping(node, LoopSpec(st.scenario, stepper_travel(st), st.kernel))
     except (CoreProcessError, OSError) as exc:
         node.pipeline_note = f'could not start: {exc}'
         node.get_logger().warning(f'pipeline: {node.pipeline_note}; stepping in this process')
