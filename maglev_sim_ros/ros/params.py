@@ -447,7 +447,7 @@ def settings_from_values(values: dict) -> SimSettings:
         try:
             fields['faults'] = FaultSchedule.from_file(v['faults'],
                                                        scenario.vehicle.layout.magnet_names)
-            fields['faults'].bind(v['dt'])
+            fields['faults'].bind(v['dt'], fields['actuator'].model == 'voltage')
         except ValueError as exc:  # a schedule's own errors but a fault's name the file
             msg = str(exc)
             raise ParameterError(msg if msg.startswith('faults:') else f'faults: {msg}') \

@@ -1,16 +1,18 @@
 """
-Faults of the loop's sensors and coils, scheduled in time or along the line (SI units).
+Faults of the loop's sensors, coils, commands and guideway, scheduled in time or position.
 
 A :class:`Fault` has a ``kind``, its targets (``magnets``: magnet numbers from 1, front
 first over the whole train, or their names such as ``magnet_3`` or ``section_2/magnet_5``;
-none given: every magnet), a start (``start_s``, s of sim time, or ``start_m``, m of
-the train's position along the line), a ``duration_s`` (s; None: permanent) and a
-``value`` where its kind takes one. :class:`FaultSchedule` holds a run's faults, reads
-them from YAML (:meth:`FaultSchedule.from_yaml`, :meth:`FaultSchedule.from_file`: a list
-under ``faults:``), and applies
-the active ones to a :class:`~.sensed_loop.SensedLoop`'s step (:meth:`FaultSchedule.sense`
-on the true signals before the sensors take them, :meth:`FaultSchedule.drive` on the
-coils' currents before the mechanics), logging every start and end in :attr:`events`.
+``sections``: section numbers from 1, front first, for all their magnets; neither given:
+every magnet; a guideway fault's ``span``, from 1 at the line's origin), a start
+(``start_s``, s of sim time, or ``start_m``, m of the train's position along the line), a
+``duration_s`` (s; None: permanent) and a ``value`` where its kind takes one.
+:class:`FaultSchedule` holds a run's faults, reads them from YAML
+(:meth:`FaultSchedule.from_yaml`, :meth:`FaultSchedule.from_file`: a list under
+``faults:``), and applies the active ones to a :class:`~.sensed_loop.SensedLoop`'s step
+(:meth:`FaultSchedule.command` on the command, :meth:`FaultSchedule.drive` on the coils'
+currents before the mechanics, :meth:`FaultSchedule.sense` on the true signals before the
+sensors take them), logging every start and end in :attr:`events`.
 
 Kinds (:data:`KINDS`)
     Sensors, at the sensor head (before its noise, sampling and latency, so a fault is seen
@@ -36,6 +38,24 @@ Kinds (:data:`KINDS`)
       chopper that no longer switches);
     - ``current_limit``: the current is limited to at most ``value`` (A; a chopper fault).
 
+    Commands, on what the coils are commanded (an external controller's, or the built-in
+    law's), before the coil; applied in this order:
+
+    - ``command_delay``: the command arrives ``value`` s late (whole steps; the commands
+      are kept from the first step, the equilibrium's before it);
+    - ``command_loss``: no command arrives; the coil keeps the last one (the node's
+      ``hold`` policy);
+    - ``command_gain``: the command's change from the static equilibrium's is multiplied by
+      ``value`` (>= 0; 1: no change), a controller's gain error (``study margins``);
+    - ``voltage_sag``: the coil's supply falls to ``value`` (0-1) of its voltage, so the
+      command (V) is limited to ``+-value * voltage_limit``; only with
+      ``actuator.model: voltage``.
+
+    Guideway (:mod:`..guideway.defects`: the girders displaced as rigid bodies), on span
+    ``span``: ``joint_step`` (its downstream end raised by ``value`` m; negative: lowered)
+    and ``bearing_settlement`` (the support at its downstream end lowered by ``value`` m).
+    They name no magnets; they shape the irregularity every magnet crosses.
+
 A fault is active at a step when its start is reached by the end of the step and its
 duration has not elapsed (``start_s <= t < start_s + duration_s``; by position the start
 is the time the train's position first reaches ``start_m``). The schedule's state (held
@@ -51,13 +71,19 @@ import math
 import numpy as np
 
 from .sensors import whole_steps
+from ..guideway.defects import GuidewayDefects
 
 #: kind -> (what it acts on: 'sensor' or 'coil', whether it needs a ``value``)
 KINDS = {'dropout': ('sensor', False), 'stuck': ('sensor', False),
          'bias_step': ('sensor', True), 'noise_burst': ('sensor', True),
          'zero': ('sensor', False), 'current_stuck': ('coil', False),
          'current_limit': ('coil', True), 'coil_open': ('coil', False),
-         'latency_step': ('sensor', True)}
+         'latency_step': ('sensor', True), 'command_delay': ('command', True),
+         'command_loss': ('command', False), 'command_gain': ('command', True),
+         'voltage_sag': ('command', True), 'joint_step': ('guideway', True),
+         'bearing_settlement': ('guideway', True)}
+#: the order the command faults act in (module docstring)
+COMMAND_ORDER = ('command_delay', 'command_loss', 'command_gain', 'voltage_sag')
 #: sensor name -> the rows of the sensed signals it gives (:data:`.sensors.SIGNALS` order:
 #: gap, gap rate, magnet velocity, magnet acceleration)
 SENSOR_ROWS = {'gap': (0, 1), 'accelerometer': (3,)}
@@ -74,13 +100,15 @@ class Fault:
     start_m: float | None = None
     duration_s: float | None = None
     value: float | None = None
+    span: int | None = None
 
     @classmethod
     def from_dict(cls, data, magnet_names) -> 'Fault':
         """Build and check a fault from its YAML mapping; magnets resolved to 0-based."""
         if not isinstance(data, dict):
             raise ValueError(f'a fault must be a mapping, got {data!r}')
-        known = {'kind', 'magnets', 'sensor', 'start_s', 'start_m', 'duration_s', 'value'}
+        known = {'kind', 'magnets', 'sections', 'sensor', 'start_s', 'start_m',
+                 'duration_s', 'value', 'span'}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f'fault: unknown key(s) {", ".join(unknown)}; known: '
@@ -93,8 +121,17 @@ class Fault:
         if layer == 'sensor' and sensor not in SENSOR_ROWS:
             raise ValueError(f'fault {kind}: sensor must be one of {", ".join(SENSOR_ROWS)}, '
                              f'got {sensor!r}')
-        if layer == 'coil' and sensor is not None:
-            raise ValueError(f'fault {kind}: a coil fault names no sensor')
+        if layer != 'sensor' and sensor is not None:
+            raise ValueError(f'fault {kind}: a {layer} fault names no sensor')
+        span = data.get('span')
+        if layer == 'guideway':
+            if isinstance(span, bool) or not isinstance(span, int) or span < 1:
+                raise ValueError(f'fault {kind}: span must be a span number >= 1 (from the '
+                                 f"line's origin), got {span!r}")
+            if 'magnets' in data or 'sections' in data:
+                raise ValueError(f'fault {kind}: a guideway fault names a span, not magnets')
+        elif span is not None:
+            raise ValueError(f'fault {kind}: only a guideway fault names a span')
         nums = {k: _number(kind, k, data.get(k)) for k in
                 ('start_s', 'start_m', 'duration_s', 'value')}
         if (nums['start_s'] is None) == (nums['start_m'] is None):
@@ -105,13 +142,20 @@ class Fault:
             raise ValueError(f'fault {kind}: duration_s must be > 0 s (or absent: permanent)')
         if needs_value and nums['value'] is None:
             raise ValueError(f'fault {kind}: needs a value')
-        if kind in ('noise_burst', 'current_limit', 'latency_step') and nums['value'] < 0:
+        if kind in ('noise_burst', 'current_limit', 'latency_step', 'command_delay',
+                    'command_gain') and nums['value'] < 0:
             raise ValueError(f'fault {kind}: value must be >= 0')
-        return cls(kind, _magnets(kind, data.get('magnets'), magnet_names), sensor, **nums)
+        if kind == 'voltage_sag' and not 0.0 <= nums['value'] <= 1.0:
+            raise ValueError(f'fault {kind}: value must be the fraction of the supply '
+                             f'voltage left, 0-1')
+        magnets = () if layer == 'guideway' else _targets(kind, data, magnet_names)
+        return cls(kind, magnets, sensor, span=span, **nums)
 
     def describe(self, magnet_names) -> str:
         """Return a one-line description: kind, sensor, magnets and value."""
         what = f'{self.sensor} ' if self.sensor else ''
+        if self.span is not None:
+            return f'{self.kind} = {self.value:g} m on span {self.span}'
         who = ', '.join(magnet_names[k] for k in self.magnets)
         value = '' if self.value is None else f' = {self.value:g}'
         return f'{what}{self.kind}{value} on {who}'
@@ -123,6 +167,25 @@ def _number(kind, name, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ValueError(f'fault {kind}: {name} must be a finite number, got {v!r}')
     return float(v)
+
+
+def _targets(kind, data, names) -> tuple:
+    """Return the 0-based magnets of ``data``'s ``magnets`` or ``sections`` (neither: all)."""
+    if 'sections' not in data:
+        return _magnets(kind, data.get('magnets'), names)
+    if 'magnets' in data:
+        raise ValueError(f'fault {kind}: give magnets or sections, not both')
+    given = data['sections']
+    if not isinstance(given, (list, tuple)) or not given:
+        raise ValueError(f'fault {kind}: sections must be a non-empty list, got {given!r}')
+    out = []
+    for j in given:
+        of = [k for k, n in enumerate(names)
+              if n.startswith(f'section_{j}/') or (j == 1 and '/' not in n)]
+        if isinstance(j, bool) or not isinstance(j, int) or not of:
+            raise ValueError(f'fault {kind}: no section {j!r} (sections from 1)')
+        out += of
+    return tuple(sorted(set(out)))
 
 
 def _magnets(kind, given, names) -> tuple:
@@ -165,7 +228,11 @@ class FaultSchedule:
     def __post_init__(self):
         self.faults = tuple(self.faults)
         self.dt = None  # s, the loop's step (:meth:`bind`)
+        self.voltage = False  # whether the coils take voltages (:meth:`bind`)
         self._depth = 0  # the true signals kept for latency faults (steps, 0: none)
+        self._command_depth = 0  # the commands kept for command delays (steps, 0: none)
+        #: the guideway's defects (:meth:`bind`), switched by the guideway faults
+        self.defects = None
         self.reset()
 
     @classmethod
@@ -198,21 +265,36 @@ class FaultSchedule:
             raise ValueError('faults: expected a mapping with a `faults:` list')
         return cls.from_list(doc['faults'], magnet_names, int(doc.get('seed', 0)))
 
-    def bind(self, dt: float) -> None:
-        """Take the loop's step ``dt`` (s); ValueError for a latency not of whole steps."""
-        self.dt = dt
-        for f in self.faults:
-            self._check_steps(f)
+    def bind(self, dt: float, voltage: bool = False, defects: GuidewayDefects | None = None):
+        """
+        Take the loop's step ``dt`` (s), its coil model and its guideway's defects.
 
-    def _check_steps(self, f: Fault) -> None:
-        """Check a latency of whole steps (once bound) and keep the history it needs."""
-        if f.kind == 'latency_step' and self.dt is not None:
+        ``voltage``: whether the coils take voltages (``voltage_sag`` needs them);
+        ``defects``: what the guideway faults switch (a :class:`~.sensed_loop.SensedLoop`
+        gives its own). ValueError for a delay not of whole steps or a fault the loop cannot
+        have.
+        """
+        self.dt, self.voltage, self.defects = dt, voltage, defects
+        for f in self.faults:
+            self._check(f)
+
+    def _check(self, f: Fault) -> None:
+        """Check a fault against the loop (once bound) and keep the history it needs."""
+        if self.dt is None:
+            return
+        if f.kind in ('latency_step', 'command_delay'):
             k = whole_steps(f'fault {f.kind}: value', f.value, self.dt)
-            self._depth = max(self._depth, k + 1)
+            if f.kind == 'latency_step':
+                self._depth = max(self._depth, k + 1)
+            else:
+                self._command_depth = max(self._command_depth, k + 1)
+        if f.kind == 'voltage_sag' and not self.voltage:
+            raise ValueError('fault voltage_sag: needs coils driven by voltage '
+                             '(actuator.model: voltage)')
 
     def add(self, fault: Fault) -> None:
         """Add ``fault`` (resolved, :meth:`Fault.from_dict`) to the schedule, not yet started."""
-        self._check_steps(fault)
+        self._check(fault)
         self.faults = self.faults + (fault,)
         self._live.append(_Live())
 
@@ -222,6 +304,14 @@ class FaultSchedule:
         self._rng = np.random.default_rng(self.seed)
         self.events = []
         self._past = collections.deque()  # the true signals of the last steps, newest last
+        self._commands = collections.deque()  # the commands of the last steps, newest last
+        if self.defects is not None:
+            self.defects.clear()
+
+    def start_commands(self, reference) -> None:
+        """Take the static equilibrium's command (A or V): the commands before the first."""
+        self._commands = collections.deque(np.array(reference, dtype=float)
+                                           for _ in range(self._command_depth))
 
     def update(self, t: float, s: float) -> None:
         """Start and end the faults for the step ending at ``t`` (s), the train at ``s`` (m)."""
@@ -233,9 +323,20 @@ class FaultSchedule:
                 if due:
                     live.start = t
                     self.events.append((t, 'start', k, f.describe(self.magnet_names)))
+                    self._switch(k, f, True)
             elif f.duration_s is not None and t >= live.start + f.duration_s - 1e-12:
                 live.ended, live.held = True, None
                 self.events.append((t, 'end', k, f.describe(self.magnet_names)))
+                self._switch(k, f, False)
+
+    def _switch(self, k: int, f: Fault, on: bool) -> None:
+        if KINDS[f.kind][0] == 'guideway':
+            self.defects.switch(k, f.kind, f.span, f.value, on)
+
+    @property
+    def shapes_commands(self) -> bool:
+        """Return whether a command fault is active at this step (after :meth:`update`)."""
+        return any(True for _ in self._active('command'))
 
     def _active(self, layer):
         for f, live in zip(self.faults, self._live):
@@ -297,3 +398,34 @@ class FaultSchedule:
                 currents[m] = live.held
             else:  # current_limit
                 currents[m] = np.minimum(currents[m], f.value)
+
+    def command(self, raw, previous, reference, voltage_limit: float = 0.0) -> np.ndarray:
+        """
+        Return what the coils are commanded: ``raw`` with the active command faults.
+
+        ``raw``: this step's command (A, or V), kept for the delays; ``previous``: the
+        command the coils had the step before (what a loss holds); ``reference``: the static
+        equilibrium's (what a gain scales from); ``voltage_limit`` (V) the supply's. A copy
+        when a fault is active, else ``raw`` itself.
+        """
+        if self._command_depth:
+            self._commands.append(np.array(raw, dtype=float))
+            while len(self._commands) > self._command_depth:
+                self._commands.popleft()
+        out = None
+        active = sorted(self._active('command'), key=lambda fl: COMMAND_ORDER.index(fl[0].kind))
+        for f, _ in active:
+            out = np.array(raw, dtype=float) if out is None else out
+            m = list(f.magnets)
+            if f.kind == 'command_delay':
+                k = round(f.value / self.dt)
+                out[m] = self._commands[max(0, len(self._commands) - 1 - k)][m]
+            elif f.kind == 'command_loss':
+                out[m] = np.asarray(previous)[m]
+            elif f.kind == 'command_gain':
+                ref = np.asarray(reference)[m]
+                out[m] = ref + f.value * (out[m] - ref)
+            else:  # voltage_sag
+                lim = f.value * voltage_limit
+                out[m] = np.clip(out[m], -lim, lim)
+        return raw if out is None else out

@@ -23,10 +23,13 @@ sensed rows (gap, gap rate, magnet velocity, acceleration) replaced by the readi
 a controller is given. With ideal sensors and actuator they are the same object.
 
 Faults (``faults``, a :class:`~.faults.FaultSchedule`): each step starts and ends the
-scheduled faults for the step's end time, applies the coil faults to the currents before
-the mechanics and the sensor faults to the true signals before the sensors take them (so
-latency and noise act on a faulty reading as on a good one). A loop with faults is never
-the ideal one.
+scheduled faults for the step's end time, applies the command faults to the command
+before the coil (the law's command then computed by the NumPy path, not the compiled
+one), the coil faults to the currents before the mechanics and the sensor faults to the
+true signals before the sensors take them (so latency and noise act on a faulty reading as
+on a good one); the guideway faults switch defects of the stepper's irregularity
+(:class:`~..guideway.defects.GuidewayDefects`, installed for any schedule). A loop with
+faults is never the ideal one.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import numpy as np
 from .actuator import Actuator, ActuatorParams, cascaded_voltage
 from .faults import FaultSchedule
 from .sensors import N_SIGNALS, SensorModel, SensorParams
+from ..guideway.defects import GuidewayDefects
 from ..kernels import coil as coil_kernel
 from ..step.stepper import StepInputError, StepOutputs
 
@@ -52,10 +56,12 @@ class SensedLoop:
         #: a schedule is the digital one even before (or without) a fault, so that a run
         #: is the same up to a fault's start whatever the schedule holds
         self.faults = faults
-        if faults is not None:
-            faults.bind(stepper.dt)  # a latency fault of whole steps
         self.sensor_params = sensor or SensorParams()
         self.actuator_params = actuator or ActuatorParams()
+        if faults is not None:
+            defects = GuidewayDefects(stepper.irregularity, stepper.scenario.guideway.L)
+            stepper.irregularity = defects
+            faults.bind(stepper.dt, self.actuator_params.model == 'voltage', defects)
         mg = stepper.magnets
         mp = stepper.scenario.magnet
         n = self.n_magnets = mg.n_magnets
@@ -69,6 +75,7 @@ class SensedLoop:
         self.command_topic = 'voltage_commands' if self.voltage else 'commands'
         self.command_unit = 'V' if self.voltage else 'A'
         self._command = np.zeros(n)
+        self._reference = np.zeros(n)  # the static equilibrium's command (A, or V)
         self._law_clipped = 0
         #: the command and coil step compiled (:mod:`.coil`) with the compiled kernel
         self.compiled = stepper.kernel == 'numba' and coil_kernel.AVAILABLE
@@ -92,16 +99,19 @@ class SensedLoop:
 
         The stepper goes back by ``stepper.reset(**kwargs)``.
         """
+        if self.faults is not None:  # first: no defect or open coil in the equilibrium
+            self.faults.reset()
+            self.stepper.magnet_alive[:] = 1.0
         out = self.stepper.reset(**kwargs) if restart_stepper else self.stepper.out
         self.actuator.start(out.current, out.gap, out.gap_rate)
         self._command[:] = (self.actuator.equilibrium_voltage(out.current) if self.voltage
                             else out.current)
+        self._reference[:] = self._command
         if not self.ideal:
             self._taken[:] = out.per_magnet[:N_SIGNALS]
             self._sense(out, self.sensors.reset(self._taken))
         if self.faults is not None:
-            self.faults.reset()
-            self.stepper.magnet_alive[:] = 1.0
+            self.faults.start_commands(self._reference)
         return out
 
     def validate_command(self, values):
@@ -187,17 +197,24 @@ class SensedLoop:
                 command, _ = self.validate_command(command)
             except ValueError as exc:
                 raise StepInputError(str(exc)) from None
-        if self.compiled:
+        faults, st = self.faults, self.stepper
+        if faults is not None:
+            faults.update(st.t + st.dt, st.s)
+        shaped = faults is not None and faults.shapes_commands
+        if self.compiled and not shaped:
             currents = self._compiled_command_and_coil(command)
             command = self._next_command
+            if faults is not None:
+                faults.command(command, self._command, self._reference)  # kept for delays
         else:
             if command is None:
                 command = self.builtin_command()
+            if faults is not None:
+                command = faults.command(command, self._command, self._reference,
+                                         self.actuator_params.voltage_limit)
             currents = self.actuator.advance(command)  # within the limits: no second check
-        if self.faults is not None:
-            st = self.stepper
-            self.faults.update(st.t + st.dt, st.s)
-            self.faults.drive(currents, st.out.current, st.magnet_alive)
+        if faults is not None:
+            faults.drive(currents, st.out.current, st.magnet_alive)
         out = self.stepper.step(currents=currents, speed=speed, checked=True)
         self._command[:] = command
         # clipped by the law or the coil: counted as the stepper counts its own

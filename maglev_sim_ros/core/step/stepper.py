@@ -216,10 +216,10 @@ class CoupledStepper:
         self.offsets = np.asarray(self.vehicle.magnet_offsets, dtype=float)
         self.mdofs = np.asarray(self.vehicle.magnet_dofs)
         # a run-in (irregularity.run_in) starts at the front magnet's start position
+        #: the guideway's profile (:mod:`..guideway.irregularity`); one of kind 'none' is not
+        #: evaluated (z = dz/dX = 0); :mod:`..sensing.faults` wraps it in its defects
         self.irregularity = make_irregularity(scenario.irregularity,
                                               float(s0) + max(self.offsets))
-        # a smooth guideway: z = dz/dX = 0 without evaluating the profile every step
-        self._smooth = self.irregularity.kind == 'none'
         self._zeros = np.zeros(len(self.offsets))  # read only by convention (for Numba)
         #: per magnet 1.0, or 0.0 while its coil is open (no current, no force; set in place
         #: by :mod:`..sensing.faults`)
@@ -405,7 +405,7 @@ class CoupledStepper:
 
     def _inputs(self, m: StepMotion, currents) -> StepInputs:
         """Return the step's inputs: the irregularity at the step's end, speeds, currents."""
-        if self._smooth:
+        if self.irregularity.kind == 'none':
             z = dz = self._zeros
         else:
             X1 = m.s1 + self.offsets  # the magnets' land positions
