@@ -40,7 +40,7 @@ import time
 
 import numpy as np
 
-from . import study_faults, study_latency, study_train, trip_study
+from . import study_faults, study_latency, study_margins, study_train, trip_study
 from .figures import pyplot
 from .study_common import (clean, package_version, runner_of, save_figure, scenario_of,
                            study_parameters, write_study)
@@ -457,6 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     study_latency.add_parser(sub, _common)  # sensors and coils
     study_train.add_parser(sub, _common)  # trains of several sections
     study_faults.add_parser(sub, _common)  # sensor and coil faults, KPIs, verdicts
+    study_margins.add_parser(sub, _common)  # delay and gain margins of a controller
 
     pp = sub.add_parser('paper', help='every study above, then DIR/REPORT.md against the '
                                       "paper's findings")

@@ -20,7 +20,9 @@ Loop (the discrete time of the simulator, :mod:`.sensed_loop`)
     ``t_{n+1}`` (the stepper's given-current path). The step is a linear map of the state
     ``(y, y', y'' of the three masses, di, the last d law values)``: the loop is stable when
     its spectral radius is below 1. :func:`critical_latency` scans ``d`` for the first
-    unstable latency. As ``dt -> 0`` the test becomes the continuous-time one (exact delay,
+    unstable latency, :func:`gain_margins` bisects the factor ``g`` on the law
+    (``u -> g u``: a controller's gain error, ``study margins``) for the edges of the
+    stable range around 1. As ``dt -> 0`` the test becomes the continuous-time one (exact delay,
     no Pade approximant needed); :func:`critical_latency` at a small ``dt`` gives it.
 """
 
@@ -60,11 +62,12 @@ def chain_matrices(scenario: Scenario):
     return M, C, K, mg.C_i
 
 
-def step_matrix(scenario: Scenario, dt: float, latency_steps: int, tau: float):
+def step_matrix(scenario: Scenario, dt: float, latency_steps: int, tau: float,
+                gain: float = 1.0):
     """
     Return the loop's one-step map (module docstring), a square array.
 
-    ``tau`` in s (0: ideal coil), ``latency_steps`` >= 1.
+    ``tau`` in s (0: ideal coil), ``latency_steps`` >= 1, ``gain`` the factor on the law.
     """
     if latency_steps < 1:
         raise ValueError('latency_steps: must be >= 1 (the law acts on a reading known '
@@ -72,7 +75,7 @@ def step_matrix(scenario: Scenario, dt: float, latency_steps: int, tau: float):
     M, C, K, C_i = chain_matrices(scenario)
     p = scenario.magnet
     law = np.zeros(9)
-    law[[2, 5, 8]] = (p.k_h, p.k_v, p.k_a)  # on y_m, y_m', y_m''
+    law[[2, 5, 8]] = (gain * p.k_h, gain * p.k_v, gain * p.k_a)  # on y_m, y_m', y_m''
     a = math.exp(-dt / tau) if tau > 0.0 else 0.0
     d = int(latency_steps)
     n = 9 + 1 + d  # y, y', y'' (3 each), di, u_n .. u_{n-d+1}
@@ -108,10 +111,11 @@ def _sel(n, start):
     return E
 
 
-def spectral_radius(scenario: Scenario, dt: float, latency_steps: int, tau: float) -> float:
+def spectral_radius(scenario: Scenario, dt: float, latency_steps: int, tau: float,
+                    gain: float = 1.0) -> float:
     """Largest eigenvalue magnitude of :func:`step_matrix`: the loop is stable below 1."""
     return float(np.abs(np.linalg.eigvals(step_matrix(scenario, dt, latency_steps,
-                                                      tau))).max())
+                                                      tau, gain))).max())
 
 
 def critical_latency(scenario: Scenario, dt: float, tau: float,
@@ -126,3 +130,31 @@ def critical_latency(scenario: Scenario, dt: float, tau: float,
         if spectral_radius(scenario, dt, d, tau) > 1.0 + 1e-9:
             return d * dt
     return math.inf
+
+
+def gain_margins(scenario: Scenario, dt: float, latency_steps: int, tau: float,
+                 rel_tol: float = 1e-4, top: float = 1e3) -> tuple:
+    """
+    Return ``(g_low, g_high)``: the edges of the stable range of the law's factor around 1.
+
+    The loop (:func:`step_matrix` with ``latency_steps`` and ``tau`` s) is stable for
+    ``g_low < g < g_high``, each edge bisected to ``rel_tol``; ``g_high`` is ``inf`` when
+    stable up to ``top``, ``g_low`` 0 when stable down to 0. ``(nan, nan)`` when the loop is
+    unstable at ``g = 1`` (no margin).
+    """
+    def stable(g):
+        return spectral_radius(scenario, dt, latency_steps, tau, g) <= 1.0 + 1e-9
+
+    if not stable(1.0):
+        return math.nan, math.nan
+    edges = []
+    for far in (0.0, top):
+        if stable(far):
+            edges.append(math.inf if far else 0.0)
+            continue
+        good, bad = 1.0, far
+        while abs(bad - good) > rel_tol * good:
+            mid = 0.5 * (good + bad)
+            good, bad = (mid, bad) if stable(mid) else (good, mid)
+        edges.append(bad)
+    return edges[0], edges[1]
