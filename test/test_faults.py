@@ -182,7 +182,10 @@ def test_study_faults_quick_judges_each_fault_by_its_key_figures(tmp_path):
     so does an open coil (8.0 mm; its neighbours' currents rise to 48 A, the car body's
     acceleration to 1.8 m/s^2);
     a chopper stuck for 0.5 s or limited to 24 A (below the 25 A its magnet needs) lets the
-    magnet touch the guideway within 0.11 s (at 0.607 and 0.575 s).
+    magnet touch the guideway within 0.11 s (at 0.607 and 0.575 s). A section's commands
+    lost for 50 ms (its coils held) let its gaps sag to 4.98 mm and come back; a span end
+    2 mm high closes the gaps by 1.7 mm at its joint (7.95 mm): levitated, within the
+    limits.
     """
     import json
     import subprocess
@@ -198,7 +201,8 @@ def test_study_faults_quick_judges_each_fault_by_its_key_figures(tmp_path):
     assert ref['verdict'] == 'pass' and ref['kpis']['min_gap_m'] > 0.0095
     assert ref['kpis']['max_current_a'] < 26.5 and ref['events'] == []
     by = {c['name']: c for c in res['cases']}
-    assert set(res['passed']) == {'gap_bias_up_front', 'gap_dropout_50ms', 'accel_zero_front'}
+    assert set(res['passed']) == {'gap_bias_up_front', 'gap_dropout_50ms', 'accel_zero_front',
+                                  'command_loss_section_50ms', 'joint_up_2mm'}
     # one open coil: levitated (the others pull up to 48 A), but the sudden loss jolts the
     # car body past the comfort limit
     c = by['coil_open_middle']
@@ -208,8 +212,15 @@ def test_study_faults_quick_judges_each_fault_by_its_key_figures(tmp_path):
         c = by[name]
         assert c['verdict'] == 'fail: contact' and 0.5 < c['ended_s'] < 0.65, c
     assert by['gap_bias_up_front']['kpis']['min_gap_m'] < ref['kpis']['min_gap_m'] - 5e-4
+    lost = by['command_loss_section_50ms']['kpis']
+    assert 0.004 < lost['min_gap_m'] < ref['kpis']['min_gap_m'] - 3e-3
+    joint = by['joint_up_2mm']['kpis']  # the gap closes by most of the step at the joint
+    assert ref['kpis']['min_gap_m'] - 2.0e-3 < joint['min_gap_m'] \
+        < ref['kpis']['min_gap_m'] - 1.5e-3
     for c in res['cases']:
-        assert c['events'][0]['event'] == 'start' and c['events'][0]['t_s'] == pytest.approx(0.5)
+        start = 0.001 if c['place'] == 'guideway' else 0.5  # a defect: there from the start
+        assert c['events'][0]['event'] == 'start'
+        assert c['events'][0]['t_s'] == pytest.approx(start)
         assert len(c['kpis']['sections']) == 6
     table = (tmp_path / 'FAULTS.md').read_text().splitlines()
     rows = [r for r in table if r.startswith('| ') and not r.startswith('| fault')]

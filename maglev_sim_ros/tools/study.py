@@ -51,10 +51,10 @@ from ..core.step.outputs import SimulationError
 def _faulted_run(sc, path):
     """Run ``sc`` through the faults study's loop with the faults of the YAML file ``path``."""
     from ..core.sensing.faults import FaultSchedule
-    from ..core.simulation import run
+    from ..core.simulation import make_stepper, run
     from ..core.studies.faults import faulted_loop
     faults = FaultSchedule.from_file(path, sc.vehicle.layout.magnet_names)
-    result = run(sc, loop=faulted_loop(sc, faults))
+    result = run(sc, loop=faulted_loop(make_stepper(sc), faults))
     return result, [{'t_s': t, 'event': kind, 'fault': what}
                     for t, kind, _, what in faults.events]
 

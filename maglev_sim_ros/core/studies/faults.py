@@ -1,5 +1,5 @@
 """
-``study faults``: a catalogue of scripted sensor and coil faults, each judged by its KPIs.
+``study faults``: a catalogue of scripted faults, each judged by its KPIs.
 
 Each case runs the scenario (by default the six-section Shanghai train,
 ``config/shanghai_train.yaml``, at 300 km/h on the smooth guideway) through the sensed loop
@@ -10,8 +10,10 @@ feedback one step late is a limit cycle of up to 50 A, the coil's lag filters it
 at most on the healthy train) with one entry of :data:`CATALOGUE`, for :data:`DURATION` s,
 the fault starting at :data:`FAULT_START` s. The magnets are named by their place in the
 train: ``front`` (the first), ``middle`` (the first of the rear half) and ``rear`` (the
-last), and ``pair`` the two neighbours from the middle one on. A reference case runs the
-same loop with no fault.
+last), ``pair`` the two neighbours from the middle one on, ``front section`` the first
+section's. The guideway faults are in place from the start, on the span whose downstream
+end (the raised joint, the settled support) the front magnet reaches first at
+:data:`FAULT_START` or after. A reference case runs the same loop with no fault.
 
 Per case (:func:`fault_case`): the run's key figures (:func:`..simulation.scenario_kpis`: the
 minimum gap, the time below the gap margin, contact, the largest current and those at a
@@ -94,10 +96,26 @@ CATALOGUE = {
                                {'kind': 'current_limit', 'value': 24.0}),
     'current_limit_24A_pair': ('two neighbouring choppers limited to 24 A', 'pair',
                                {'kind': 'current_limit', 'value': 24.0}),
+    'command_loss_section_50ms': ("a section's commands lost for 50 ms (held)",
+                                  'front section',
+                                  {'kind': 'command_loss', 'duration_s': 0.05}),
+    'command_delay_5ms_all': ('every command 5 ms late', 'all',
+                              {'kind': 'command_delay', 'value': 0.005}),
+    'command_gain_0.5_all': ("every command's change halved (a gain error)", 'all',
+                             {'kind': 'command_gain', 'value': 0.5}),
+    'joint_up_2mm': ('a span end 2 mm high: a step at its joint', 'guideway',
+                     {'kind': 'joint_step', 'value': 0.002}),
+    'joint_down_2mm': ('a span end 2 mm low: a step at its joint', 'guideway',
+                       {'kind': 'joint_step', 'value': -0.002}),
+    'bearing_settled_5mm': ('a bearing settled by 5 mm', 'guideway',
+                            {'kind': 'bearing_settlement', 'value': 0.005}),
+    'bearing_settled_10mm': ('a bearing settled by 10 mm', 'guideway',
+                             {'kind': 'bearing_settlement', 'value': 0.010}),
 }
 #: the cases ``--quick`` runs
 QUICK = ('coil_open_middle', 'gap_bias_up_front', 'gap_dropout_50ms', 'accel_zero_front',
-         'current_stuck_front_0.5s', 'current_limit_24A_rear')
+         'current_stuck_front_0.5s', 'current_limit_24A_rear', 'command_loss_section_50ms',
+         'joint_up_2mm')
 
 
 def magnets_at(place: str, n: int) -> list | None:
@@ -120,13 +138,19 @@ def verdict(k: dict, error) -> str:
     return 'pass'
 
 
-def faulted_loop(scenario: Scenario, schedule):
-    """Return the sensed loop the faults act in (module docstring) at its start state."""
+def faulted_loop(stepper, schedule):
+    """Return the sensed loop the faults act in (module docstring) around ``stepper``."""
     from ..sensing.actuator import ActuatorParams
     from ..sensing.sensed_loop import SensedLoop
-    from ..simulation import make_stepper
-    return SensedLoop(make_stepper(scenario), actuator=ActuatorParams(model='current_loop'),
+    return SensedLoop(stepper, actuator=ActuatorParams(model='current_loop'),
                       faults=schedule)
+
+
+def span_ahead(stepper, lead_s: float) -> int:
+    """Return the span (from 1) whose downstream end the front magnet reaches at ``lead_s`` s."""
+    front = stepper.s + float(np.max(stepper.offsets))
+    L = stepper.scenario.guideway.L
+    return int(math.ceil((front + stepper.V * lead_s) / L))
 
 
 def fault_case(case: dict) -> dict:
@@ -137,12 +161,15 @@ def fault_case(case: dict) -> dict:
     run), ``ended_s`` (its time), ``verdict`` and ``events`` (every start and end).
     """
     from ..sensing.faults import FaultSchedule
+    from ..simulation import make_stepper
     from ..step.stepper import SimulationError
     sc = case['scenario']
     dt = sc.simulation.dt
-    schedule = FaultSchedule.from_list(case['faults'], sc.vehicle.layout.magnet_names)
-    loop = faulted_loop(sc, schedule)
-    st = loop.stepper
+    st = make_stepper(sc)
+    faults = [dict(f, span=span_ahead(st, FAULT_START)) if f.get('span') == 'ahead' else f
+              for f in case['faults']]
+    schedule = FaultSchedule.from_list(faults, sc.vehicle.layout.magnet_names)
+    loop = faulted_loop(st, schedule)
     n = int(round(case['duration'] / dt))
     gaps, currents, accs = [st.out.gap.copy()], [st.out.current.copy()], \
         [st.out.section_acceleration.copy()]
@@ -179,7 +206,11 @@ def faults_study(scenario: Scenario, runner=None, quick: bool = False) -> tuple:
     for name in names:
         what, place, fault = CATALOGUE[name]
         f = dict(fault, start_s=FAULT_START)
-        if magnets_at(place, n) is not None:
+        if place == 'guideway':  # in place from the start, reached at FAULT_START
+            f.update(start_s=0.0, span='ahead')
+        elif place == 'front section':
+            f['sections'] = [1]
+        elif magnets_at(place, n) is not None:
             f['magnets'] = magnets_at(place, n)
         cases.append({'scenario': scenario, 'name': name, 'what': what, 'place': place,
                       'faults': [f], 'duration': duration})
@@ -213,7 +244,9 @@ def faults_markdown(results: dict, parameters: dict, scenario_name: str) -> str:
     """Return ``FAULTS.md``: one row per fault, what failed, what the train did, verdict."""
     lines = [f"# Faults: {scenario_name} at {parameters['speed_kmh']:.0f} km/h", '',
              f"Every fault starts at {parameters['fault_start_s']:g} s of a "
-             f"{parameters['duration_s']:g} s run through the sensed loop (the built-in "
+             f"{parameters['duration_s']:g} s run (a guideway defect is there from the start, "
+             'on the span whose end the front magnet reaches then) through the sensed loop '
+             '(the built-in '
              'law on the readings, one step late; coils with a 5 ms current lag); `pass`: '
              'no contact, every gap above the '
              f"{parameters['gap_margin_m'] * 1e3:g} mm margin, the car bodies within "
