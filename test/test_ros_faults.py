@@ -144,6 +144,12 @@ def test_analyze_keeps_the_truth_apart_from_the_sensed_state(peer, tmp_path):
     p = peer.sim(mode='fast', duration=0.5, faults=str(faults), record=str(path))
     out, err = p.communicate(timeout=120)
     assert p.returncode == 0, err[-2000:]
-    s = Run(path).summary()
+    run = Run(path)
+    s = run.summary()
     assert s['state_every_step'] is True and s['kpis']['samples'] == 501, s['kpis']
     assert s['recorded']['/truth/magnet_states'] == 501
+    # the key figures are the true gaps': the sensor reading 1 mm wide makes the law pull
+    # magnet 1 closer than its sensor says (true 7.73 mm, sensed 8.14 mm at least)
+    true_min = min(min(g.position) for g in _series(path, '/truth/magnet_states'))
+    assert s['kpis']['min_gap_m'] == true_min
+    assert true_min < float(np.min(run.series['gap'])) - 3e-4

@@ -172,6 +172,8 @@ class Run:
         """Keep what the plots and the summary need (topic names as the node publishes)."""
         name = topic.rsplit('/', 1)[-1]
         if 'truth/' in topic:  # the true state beside the sensed one: not mixed into it
+            if name == 'magnet_states':  # but the key figures are the true gaps'
+                s['true_gap'].append(list(msg.position))
             return
         x = t * 1e-9  # plotted against the log time: it goes on across a reset
         if not self.magnets and name in PER_MAGNET_KEYS:
@@ -253,7 +255,8 @@ class Run:
         """
         Return the run's key figures (:func:`..core.metrics.kpi.run_kpis`), or None.
 
-        From every ``magnet_states`` gap, ``magnet_feedback`` current and car-body
+        From every true gap (``truth/magnet_states`` where the run has it: imperfect sensors
+        or faults; else ``magnet_states``), ``magnet_feedback`` current and car-body
         acceleration (a train's ``car_bodies``, else ``car_body/accel``; the comfort
         indices do not depend on the sign), sampled every ``dt`` s (the clock's step: the
         state must have been published every step for the comfort indices to mean the
@@ -263,6 +266,9 @@ class Run:
         from ..core.params import Scenario
         from ..core.simulation import scenario_kpis
         gap = self.series.get('gap')
+        true_gap = self.series.get('true_gap')
+        if true_gap is not None and gap is not None and true_gap.shape == gap.shape:
+            gap = true_gap
         _, current = self.feedback(2)
         _, acc = self.section_accelerations()
         if acc is None and 'acc_z' in self.series:
