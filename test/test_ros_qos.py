@@ -44,13 +44,16 @@ def test_reliable_subscribers_receive_every_topic_and_the_scene_at_its_rate(peer
     s = summary_of(out)
     peer.spin_for(0.5)
     assert all(got.values()), {t: len(v) for t, v in got.items()}
-    # a scene is built only while someone subscribes: every one built reached the reader,
-    # 50-60 ms of sim time apart (20 Hz of wall time, checked at each state published at
-    # 100 Hz), from when discovery had matched it
-    assert len(got['scene']) == s['published']['/scene'] >= 5, s['published']
+    # a scene is built only while someone subscribes, 50-60 ms of sim time apart (20 Hz of
+    # wall time, checked at each state published at 100 Hz), from when discovery had
+    # matched it. The scene's keep-last 1 (what RViz matches) overwrites a scene a reader
+    # held off the CPU has not acknowledged: on a loaded machine some go missing (a run
+    # beside two other jobs received 43 of 51), never out of order
+    n = s['published']['/scene']
+    assert n >= 5 and 0.75 * n <= len(got['scene']) <= n, (len(got['scene']), n)
     stamps = [m.stamp_to_ns(a.markers[0].header.stamp) for a in got['scene']]
     gaps = np.diff(stamps)
-    assert 50e6 <= np.median(gaps) <= 60e6 and gaps.max() <= 200e6, gaps
+    assert np.all(gaps > 0) and 50e6 <= np.median(gaps) <= 60e6, gaps
     # and the states at 100 Hz, in order, up to the last of the run (3 s). This peer's one
     # executor takes every topic, and the writer's keep-last 10 overwrites what a reader
     # held off the CPU longer than 0.1 s has not acknowledged: whole steps go missing then

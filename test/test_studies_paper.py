@@ -167,7 +167,7 @@ def test_paper_quick_writes_the_report(paper_quick):
     The run of the ``paper_quick`` fixture (exit 0, nothing on standard error).
     """
     names = ('eigen', 'moving-force', 'compare', 'verify', 'speed-sweep', 'suspension',
-             'coupling', 'wavelength', 'amplitude', 'window')
+             'coupling', 'wavelength', 'amplitude', 'window', 'explain')
     for name in names:
         read(str(paper_quick), name)
     text = (paper_quick / 'REPORT.md').read_text()
@@ -175,7 +175,7 @@ def test_paper_quick_writes_the_report(paper_quick):
                     'Fig. 9b', 'Fig. 10a', 'Fig. 10b', 'resonant wavelength at 300',
                     'against the smooth guideway', 'linear in A_z', 'A_z < 2 mm', 'Tongji'):
         assert finding in text, finding
-    assert text.count('![') == 10
+    assert text.count('![') == 11
     doc = json.loads((paper_quick / 'paper.json').read_text())
     assert doc['parameters']['runner'] == {'runner': 'processes', 'jobs': 2}
     meta = doc['results']
@@ -300,3 +300,50 @@ def test_refine_locates_an_extremum_off_the_grid():
     best = max(xs, key=lambda x: done['v'][x])
     assert abs(best - 127.3) <= 25 / 2 ** 4
     assert calls[0] == 21 and all(n <= 2 for n in calls[1:]) and len(calls) == 5
+
+
+def test_explain_runs_the_candidate_causes_and_the_report_gives_each_a_verdict(paper_quick):
+    """
+    ``study explain --quick`` (part of ``study paper``): the runs behind the open differences.
+
+    What holds even in the quick windows (2 + 4 spans): the car body's ends see the pitch
+    too, several times the centre's level on the smooth guideway (so they cannot be Fig. 9's
+    0.01 m/s² plateau) and a lower Fig. 12 limit; magnets in one phase add more of the
+    resonant sine than magnets spread over 21.7 m; a profile whose second harmonic is at the
+    resonant wavelength peaks there, a sine at half of it (Eq. 13's n = 2) does not stand out.
+    """
+    from maglev_sim_ros.core.studies.explain import InPhaseIrregularity
+    from maglev_sim_ros.core.guideway.irregularity import SineIrregularity
+    doc = paper(paper_quick, 'explain')
+    res, d = doc['results'], doc['results']['derived']
+    assert all(r['error'] is None for g, rs in res.items() if g != 'derived'
+               for r in rs.values())
+    low = d['plateaus']['10000']
+    assert low['ends'] > 2.5 * low['centre'] and 0.008 < low['centre'] < 0.013
+    assert d['limit_ends_m'] < 0.6 * d['limit_centre_m']
+    assert d['ratio_in_phase']['300'] > d['ratio_centre']['300'] + 0.1
+    h = d['harmonics_ratio']
+    two = [v for n, v in h.items() if n.startswith('two')]
+    assert two[1] > max(two[0], two[2])
+    sines = [v for n, v in h.items() if n.startswith('sine')]
+    assert sines[1] < 1.2 * max(sines[0], sines[2])
+    assert set(d['minimum_kmh']) == {'as it is', 'span at 9.3 Hz', 'dt = 0.25 m / V',
+                                     'Rayleigh in rad/s'}
+    # every end point is one of the ends' peaks
+    for r in res['ends'].values():
+        assert r['ends_m_s2'] == max(r['end_points_m_s2'].values())
+    # the in-phase profile: every magnet at the centre's value
+    base, offsets = SineIrregularity(1e-3, 50.0), np.array([10.85, 3.1, -3.1, -10.85])
+    z = InPhaseIrregularity(base, offsets).z(100.0 + offsets)
+    assert np.all(z == base.z(np.array([100.0]))[0])
+    text = (paper_quick / 'REPORT.md').read_text()
+    table = text[text.index('## Open differences'):text.index('## Figures')]
+    rows = [r for r in table.splitlines() if r.startswith('| ') and 'candidate' not in r]
+    assert len(rows) == 6
+    for r in rows:
+        verdict = r.rstrip(' |').rsplit('|', 1)[1].strip()
+        assert verdict.split(':')[0] in ('confirmed', 'refuted', 'not diagnostic') or \
+            verdict.startswith('confirmed for'), r
+    for finding in ('Eq. 13 for n >= 2', 'slopes of the 1, 5 and 25 m', 'V_c1 peak against',
+                    'k_p S-curve rises'):
+        assert finding in text, finding

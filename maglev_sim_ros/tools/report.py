@@ -16,8 +16,10 @@ import json
 import os
 import sys
 
+from .report_explain import array_filter, difference_rows, finding_rows
+
 FIGURES = ('verify', 'speed-sweep', 'suspension', 'coupling', 'wavelength', 'amplitude',
-           'window', 'eigen', 'moving-force', 'compare')
+           'window', 'eigen', 'moving-force', 'compare', 'explain')
 
 
 def _load(out_dir: str, name: str):
@@ -90,7 +92,8 @@ def _speed_sweep_rows(sp: dict, win) -> list[tuple]:
         a300, _ = _per_window(win, 'smooth_m_s2', '300')
         why += ('; with windows %s spans the peak at 250 km/h is %s m/s² and at 300 km/h '
                 '%s m/s²: 300 km/h lies lower in every window, so the window does not '
-                'explain the difference; open' % (names, a250, a300))
+                'explain the difference; the candidate causes: [Open differences]'
+                '(#open-differences)' % (names, a250, a300))
     rows.append(('Fig. 8: minimum above V_c1', 'near 250 km/h',
                  '%s km/h (%.4f m/s²)' % (_f(vmin, '%.0f'), r['minimum_accel_m_s2'] or 0),
                  'agrees' if vmin is not None and abs(vmin - 250) <= 25 else 'differs',
@@ -153,7 +156,7 @@ def _k_s_spike(r: dict, hi_s: float) -> str:
             'stiffer secondary suspension); a grid of whole decades misses it '
             '(the modes are at %.1f rad/s at 1e6 N/m and %.1f at 1e7 N/m), so our '
             "--quick run reads as an S, and so would the paper's curve on such a "
-            'grid; the upper level at 1e8 N/m stays open' % (
+            'grid; the upper level at 1e8 N/m: [Open differences](#open-differences)' % (
                 apk, kpk, ' and '.join('%.1f' % x for x in om),
                 'meeting' if meets else 'not at', f,
                 _omega_at(r, 1e6), _omega_at(r, 1e7)))
@@ -230,7 +233,7 @@ def _wavelength_window_why(wl: dict, win: dict) -> str:
         return why
     last = names[-1]
     veh = wl['parameters']['scenario']['vehicle']
-    filt = {v: _array_filter(veh, w['resonant_wavelength_m'][v])
+    filt = {v: array_filter(veh, w['resonant_wavelength_m'][v])
             for v in w[last]['smooth_m_s2']}
     added = {v: w[last]['sine_m_s2'][v] - w[last]['smooth_m_s2'][v]
              for v in filt}
@@ -243,8 +246,8 @@ def _wavelength_window_why(wl: dict, win: dict) -> str:
                   'within %s. So in this model the ratio at 200 km/h is set by the '
                   "magnet array's geometric filter (the car-body centre's acceleration "
                   "is the car-body bounce mode's, 8.93 rad/s, beside the pitch mode at "
-                  '8.86); open why '
-                  'the paper finds a doubling there too' % (
+                  '8.86); why the paper finds a doubling there too: [Open differences]'
+                  '(#open-differences)' % (
                       ' / '.join('%.4f' % added[v] for v in filt), last,
                       ' / '.join('%.2f' % filt[v] for v in filt),
                       ' / '.join('%.4f' % (added[v] / filt[v]) for v in filt),
@@ -293,7 +296,8 @@ def _amplitude_window_why(win: dict, lim) -> str:
             "its peak (its width is set by the car-body modes' damping): the paper "
             'calls 50 m "close to" resonance, which its figure bears out more than '
             "our model does; reading the paper's A_z as peak-to-peak would put "
-            'our limit at %.1f mm peak-to-peak, further away; open why' % (
+            'our limit at %.1f mm peak-to-peak, further away; the candidate causes: '
+            '[Open differences](#open-differences)' % (
                 ', '.join(keys),
                 ', '.join('%.3f' % w[k]['accel_50m_2mm_m_s2'] for k in keys),
                 w['resonant_300_m'],
@@ -359,25 +363,10 @@ def _rows(d: dict) -> list[tuple]:
     """Return ``(finding, paper, ours, verdict, why)`` for every finding with its JSON present."""
     win = d.get('window')
     rows = []
-    for name, finding_rows in FINDINGS:
+    for name, rows_of in FINDINGS:
         if d.get(name):
-            rows += finding_rows(d[name], win)
+            rows += rows_of(d[name], win)
     return rows
-
-
-def _array_filter(vehicle: dict, wavelength: float) -> float:
-    """
-    ``|mean_k exp(2 pi i x_k / wavelength)|`` over the magnet positions ``x_k`` (m).
-
-    How much of a sine's bounce input the magnet array passes (1: all in phase).
-    """
-    import cmath
-    import math
-
-    from ..core.params import VehicleParams
-    xs = VehicleParams().replace(**{k: vehicle[k] for k in ('model', 'magnet_spacing')
-                                    if k in vehicle}).magnet_offsets  # the vehicle's own
-    return abs(sum(cmath.exp(2j * math.pi * x / wavelength) for x in xs)) / len(xs)
 
 
 def _omega_at(r, k_s):
@@ -461,8 +450,22 @@ def write_report(out_dir: str, walls: dict | None = None, total: float | None = 
     lines += ['## Findings', '',
               '| finding | paper | this model | verdict | why / how measured |',
               '|---|---|---|---|---|']
-    for row in _rows(d):
+    rows = _rows(d)
+    if d.get('explain'):
+        rows += finding_rows(d['explain'], d)
+    for row in rows:
         lines.append('| ' + ' | '.join(str(c).replace('|', '/') for c in row) + ' |')
+    if d.get('explain'):
+        lines += ['', '## Open differences', '',
+                  'Each candidate cause of a difference above, the `study explain` run that '
+                  'tests it (`study explain --out DIR`, part of `study paper`) and the '
+                  "verdict: confirmed (the run moves our figure to the paper's), refuted, "
+                  "or not diagnostic (the figure moves across the paper's value under "
+                  'changes the paper leaves open).', '',
+                  '| difference | candidate cause | run | result | verdict |',
+                  '|---|---|---|---|---|']
+        for row in difference_rows(d['explain']):
+            lines.append('| ' + ' | '.join(str(c).replace('|', '/') for c in row) + ' |')
     lines += ['', '## Figures', '']
     for name in FIGURES:
         if name in d:

@@ -40,7 +40,8 @@ import time
 
 import numpy as np
 
-from . import study_faults, study_latency, study_margins, study_train, trip_study
+from . import (study_explain, study_faults, study_latency, study_margins, study_train,
+               trip_study)
 from .figures import pyplot
 from .study_common import (clean, package_version, runner_of, save_figure, scenario_of,
                            study_parameters, write_study)
@@ -337,6 +338,7 @@ def cmd_paper(args) -> int:
     steps = [('eigen', cmd_eigen), ('moving-force', cmd_moving_force),
              ('compare', cmd_compare)]
     steps += [(name, _study(name, *spec[:5])) for name, spec in STUDIES.items()]
+    steps.append(('explain', study_explain.cmd_explain))
     for name, fn in steps:
         t1 = time.perf_counter()
         sub = argparse.Namespace(**vars(args))
@@ -458,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     study_train.add_parser(sub, _common)  # trains of several sections
     study_faults.add_parser(sub, _common)  # sensor and coil faults, KPIs, verdicts
     study_margins.add_parser(sub, _common)  # delay and gain margins of a controller
+    study_explain.add_parser(sub, _common)  # the runs behind the report's differences
 
     pp = sub.add_parser('paper', help='every study above, then DIR/REPORT.md against the '
                                       "paper's findings")
