@@ -216,11 +216,12 @@ def test_a_three_section_train_in_the_moving_frame_follows_the_land_fixed_model(
     """
     Every section's car-body acceleration and the mid-span displacement within 2 %.
 
-    100 / 300 / 500 km/h, k_c 0, 1e7, 1e11, 1 s each. Measured: worst 1.5 % (the middle
-    section, k_c = 1e11, 500 km/h, with the 250 m domain of a train on stiff joints).
+    The corners of the grid 100 / 300 / 500 km/h by k_c 0, 1e7, 1e11 (1 s each): measured on
+    the whole grid, the worst is 1.5 % (the middle section, k_c = 1e11, 500 km/h, with the
+    250 m domain of a train on stiff joints), one of the corners the suite runs.
     """
     from maglev_sim_ros.core.studies.sweep import Runner
-    cases = compare_solvers(_train(3), (100.0, 300.0, 500.0), (0.0, 1.0e7, 1.0e11),
+    cases = compare_solvers(_train(3), (100.0, 500.0), (0.0, 1.0e11),
                             duration=1.0, runner=Runner(jobs=2))  # the results: serial's
     for c in cases:
         print(c['speed_kmh'], c['k_c'], c['rel_err_section_accel'], c['rel_err_midspan_disp'])

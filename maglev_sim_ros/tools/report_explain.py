@@ -140,7 +140,8 @@ def _choice_rows(ex: dict) -> list[tuple]:
             ' / '.join(_r(v['centre_m_s2']) if v['centre_m_s2'] is None else
                        '%.3f' % v['centre_m_s2'] for n, v in r['k_s_plateau'].items()
                        if not n.startswith('decade')),
-            ', '.join(n for n in r['k_s_plateau'] if not n.startswith('decade'))),
+            ', '.join(n for n in r['k_s_plateau'] if not n.startswith('decade')))
+        + _decades(r['k_s_plateau']),
         "not diagnostic: the spread %.3f-%.3f m/s² holds the paper's 0.15" % tuple(spread)
         if covers else "refuted: the spread %s m/s² stops %s short of the paper's 0.15%s" % (
             'n/a' if spread is None else '%.3f-%.3f' % tuple(spread),
@@ -216,7 +217,7 @@ def finding_rows(ex: dict, studies: dict) -> list[tuple]:
             "the car body's 1.4 Hz modes at 1 and 5 m: those lines are flat in our model"))
     sp = (studies.get('speed-sweep') or {}).get('results')
     mode = r['mode']['V_c1']
-    om = p['bounce_pitch_rad_s']
+    om = p['lowest_modes_rad_s']
     if sp and mode['centre_m_s2'] is not None:
         rows.append((
             'Fig. 8: the V_c1 peak against the 0.6 m/s² limit, and its mode',
@@ -225,11 +226,14 @@ def finding_rows(ex: dict, studies: dict) -> list[tuple]:
                 sp['peak_accel_m_s2'], sp['peak_speed_kmh'],
                 100 * sp['peak_accel_m_s2'] / 0.6, mode['ends_m_s2']),
             'agrees' if sp['peak_accel_m_s2'] < 0.6 else 'differs',
-            "the centre's acceleration at V_c1 is at %.2f Hz, the ends' at %.2f Hz; the "
-            'bounce and pitch modes are at %.2f and %.2f Hz: the centre shows the bounce '
-            '(a pitch does not move it), the ends bounce and pitch together' % (
-                mode['centre_hz'], mode['end_hz'], om[0] / (2 * math.pi),
-                om[1] / (2 * math.pi))))
+            "the car body's two lowest modes (Eq. 10) are at %.3f Hz (the %s, the first) and "
+            "%.3f Hz, 0.5 %% apart: the centre's acceleration at V_c1 (at %.2f Hz, the "
+            "ends' at %.2f Hz) cannot part them by frequency, but a pitch does not move the "
+            'centre, so the centre shows the bounce; the ends, %.1f times the centre, show the '
+            'pitch the paper names' % (
+                om[0] / (2 * math.pi), p.get('first_mode', 'first mode'),
+                om[1] / (2 * math.pi), mode['centre_hz'], mode['end_hz'],
+                mode['ends_m_s2'] / mode['centre_m_s2'])))
     su = (studies.get('suspension') or {}).get('results')
     if su:
         rows.append((
@@ -238,6 +242,16 @@ def finding_rows(ex: dict, studies: dict) -> list[tuple]:
                 *_start_up_kp(r['start_up'])), 'see why',
             "the 10 % and 90 % points of the rise between the plateaus, on the study's grid"))
     return rows
+
+
+def _decades(group: dict) -> str:
+    """Return the whole-decade k_s curve's sentence ('' when the run has none)."""
+    pts = [(n.split('=')[1], v['centre_m_s2']) for n, v in group.items()
+           if n.startswith('decade') and v['centre_m_s2'] is not None]
+    if not pts:
+        return ''
+    return '; on whole decades of k_s (%s N/m): %s m/s², an S without the resonance ' \
+        'between them' % (', '.join(k for k, _ in pts), ' / '.join('%.3f' % a for _, a in pts))
 
 
 def _start_up_kp(group: dict):

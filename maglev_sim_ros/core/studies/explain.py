@@ -275,7 +275,8 @@ def explain_study(scenario: Scenario, runner=None, quick: bool = False) -> tuple
     res['derived'] = _derived(res, amps, speeds if not quick else (300.0,), omega)
     params = {'window': list(window), 'start_spans': START_SPANS, 'end_points_m': END_POINTS,
               'amplitudes_m': list(amps), 'omega_t1_rad_s': omega,
-              'bounce_pitch_rad_s': eig['vehicle_omega_rad_s'][:2], 'span_f1_hz': f1,
+              'lowest_modes_rad_s': eig['vehicle_omega_rad_s'][:2],
+              'first_mode': eig['first_mode'], 'span_f1_hz': f1,
               'critical_speed_kmh': eig['critical_speed_kmh']}
     return res, params
 
