@@ -213,8 +213,9 @@ def finding_rows(ex: dict, studies: dict) -> list[tuple]:
             '; '.join(parts), 'explained',
             'the slope is what the sine adds per mm; the magnet array passes the '
             'fraction `array` of a wave (the mean of exp(2 pi i x_k / lambda) over the '
-            'magnets) and the suspension filters what it passes at V / lambda Hz, far above '
-            "the car body's 1.4 Hz modes at 1 and 5 m: those lines are flat in our model"))
+            'magnets) and the suspension filters what it passes at V / lambda Hz: a line is '
+            'flat where the array passes little of the wave or its frequency is far above '
+            "the car body's 1.4 Hz modes"))
     sp = (studies.get('speed-sweep') or {}).get('results')
     mode = r['mode']['V_c1']
     om = p['lowest_modes_rad_s']
@@ -236,11 +237,15 @@ def finding_rows(ex: dict, studies: dict) -> list[tuple]:
                 mode['ends_m_s2'] / mode['centre_m_s2'])))
     su = (studies.get('suspension') or {}).get('results')
     if su:
+        text, lo, hi = _rise(su['k_p_N_m'], su['max_accel_vs_k_p_m_s2'])
         rows.append((
             'Fig. 9a: where the k_p S-curve rises', 'between 1e4 and 1e6 N/m',
-            _rise(su['k_p_N_m'], su['max_accel_vs_k_p_m_s2']) + '; from t = 0: ' + _rise(
-                *_start_up_kp(r['start_up'])), 'see why',
-            "the 10 % and 90 % points of the rise between the plateaus, on the study's grid"))
+            text + '; from t = 0: ' + _rise(*_start_up_kp(r['start_up']))[0],
+            'agrees' if lo is not None and lo >= 1e4 and hi <= 1e6 * 1.01 else
+            "the rise starts above 1e4 N/m, as the paper's lower plateau needs, and ends "
+            'above its 1e6 N/m' if lo is not None and lo >= 1e4 else 'differs',
+            "the 10 % and 90 % points of the rise between the plateaus, on the study's "
+            'grid (quarter decades, refined around an interior maximum)'))
     return rows
 
 
@@ -260,13 +265,15 @@ def _start_up_kp(group: dict):
     return [k for k, _ in pts], [a for _, a in pts]
 
 
-def _rise(ks, acc) -> str:
+def _rise(ks, acc) -> tuple:
+    """Return ``(text, k at 10 %, k at 90 %)`` of a curve's rise between its ends (N/m)."""
     pts = [(k, a) for k, a in zip(ks, acc) if a is not None]
     if len(pts) < 3:
-        return 'n/a'
+        return 'n/a', None, None
     lo, hi = pts[0][1], pts[-1][1]
     if hi <= lo:
-        return 'no rise'
+        return 'no rise', None, None
     start = next((k for k, a in pts if a - lo > 0.1 * (hi - lo)), None)
     end = next((k for k, a in pts if a - lo >= 0.9 * (hi - lo)), None)
-    return 'rises from %.2g to %.2g N/m (%.4f to %.4f m/s²)' % (start, end, lo, hi)
+    return ('rises from %.2g to %.2g N/m (%.4f to %.4f m/s²)' % (start, end, lo, hi),
+            start, end)
