@@ -56,6 +56,23 @@ def test_a_burst_has_an_mtvv_above_its_weighted_rms():
     assert k['a_w_m_s2'] == pytest.approx(burst * math.sqrt(0.2), rel=0.01)
 
 
+@pytest.mark.parametrize('n, tau', [(2500, 1.0), (700, 1.0), (2500, 0.005), (50, 0.0004)])
+def test_the_running_rms_is_over_the_tau_seconds_up_to_each_sample(n, tau):
+    """
+    By its definition, sample by sample: zero before the history, one sample at least.
+
+    To the round-off of the running sum's differences (about n eps of the sum of squares).
+    """
+    x = np.random.default_rng(7).standard_normal(n)
+    width = max(1, round(tau / 1e-3))
+    direct = [math.sqrt(sum(v * v for v in x[max(0, k + 1 - width):k + 1]) / width)
+              for k in range(n)]
+    assert comfort.running_rms(x, 1e-3, tau) == pytest.approx(direct, rel=1e-9, abs=1e-9)
+    # the weighting of a history of a length seen before is the same as at first
+    once = comfort.weighted_acceleration(x, 1e-3)
+    assert np.array_equal(comfort.weighted_acceleration(x, 1e-3), once)
+
+
 def test_sperling_wz_of_a_pure_sine_by_hand():
     # A = 0.5 m/s^2 = 50 cm/s^2 at f = 2 Hz:
     # F(2) = 0.588 sqrt((1.911*4 + (0.25*4)^2) / ((1 - 0.277*4)^2 + (1.563*2 - 0.0368*8)^2))

@@ -32,6 +32,8 @@ Sperling's ride index Wz (vertical)
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 #: ISO 2631-1 W_k (Annex A; ISO 8041's table of parameters), Hz and quality factors
@@ -68,21 +70,33 @@ def wk_response(f) -> np.ndarray:
     return high * low * transition * step
 
 
+@functools.lru_cache(maxsize=4)
+def _wk_bins(n: int, dt: float) -> np.ndarray:
+    """
+    Return W_k's response at the FFT bins of ``n`` samples ``dt`` s apart (read-only).
+
+    Kept for the last few lengths: a trailing window of fixed length (the ``sim`` node's
+    diagnostics) is weighted again and again, and the response is most of the cost.
+    """
+    w = wk_response(np.fft.rfftfreq(n, dt))
+    w.setflags(write=False)
+    return w
+
+
 def weighted_acceleration(a, dt: float) -> np.ndarray:
     """Return the W_k-weighted history of ``a`` (m/s^2, sampled every ``dt`` s)."""
     a = _history(a, dt)
-    f = np.fft.rfftfreq(len(a), dt)
-    return np.fft.irfft(np.fft.rfft(a) * wk_response(f), n=len(a))
+    return np.fft.irfft(np.fft.rfft(a) * _wk_bins(len(a), float(dt)), n=len(a))
 
 
 def running_rms(x, dt: float, tau: float = MTVV_TAU) -> np.ndarray:
     """Return the r.m.s. of ``x`` over the ``tau`` s up to each sample (zero before it starts)."""
     x = _history(x, dt)
-    c = np.concatenate(([0.0], np.cumsum(x * x)))
+    c = np.cumsum(x * x)  # c[k]: the sum of squares up to sample k
     n = max(1, int(round(tau / dt)))
-    k = np.arange(1, len(x) + 1)
-    lo = np.maximum(k - n, 0)
-    return np.sqrt((c[k] - c[lo]) / n)
+    if n < len(c):  # from sample k - n + 1 to k; up to sample n - 1, from the start
+        c[n:] -= c[:len(c) - n].copy()
+    return np.sqrt(c / n)
 
 
 def sperling_weighting(f) -> np.ndarray:
