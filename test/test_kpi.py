@@ -8,6 +8,29 @@ import pytest
 DT = 1e-3
 
 
+def assert_kpis_equal(got, expect, rel=1e-9):
+    """
+    Assert that two dicts of key figures (``run_kpis``'s) are the same figures.
+
+    Counts, flags and keys exactly; floats to ``rel`` (the comfort indices of the same
+    samples by the same functions, the extremes of the same values: round-off at most).
+    """
+    def same(a, b, where):
+        if isinstance(b, dict):
+            assert isinstance(a, dict) and set(a) == set(b), (where, a, b)
+            for key in b:
+                same(a[key], b[key], f'{where}.{key}')
+        elif isinstance(b, list):
+            assert isinstance(a, list) and len(a) == len(b), (where, a, b)
+            for j, (x, y) in enumerate(zip(a, b)):
+                same(x, y, f'{where}[{j}]')
+        elif isinstance(b, float):
+            assert a == pytest.approx(b, rel=rel, abs=1e-15), (where, a, b)
+        else:
+            assert a == b and type(a) is type(b), (where, a, b)
+    same(got, expect, 'kpis')
+
+
 def _run(n=2000, magnets=16, sections=2):
     gap = np.full((n, magnets), 0.010)
     current = np.full((n, magnets), 25.0)

@@ -138,6 +138,24 @@ def scenario_kpis(scenario: Scenario, dt: float, gap, current, acceleration) -> 
                     comfort_limit=kp.comfort_limit)
 
 
+def running_kpis(scenario: Scenario, history: float = 300.0):
+    """
+    Return a :class:`.metrics.running.RunningKpis` judged as :func:`scenario_kpis` judges.
+
+    Fed a step's outputs (:class:`.StepOutputs`) every ``scenario.simulation.dt``, for the
+    scenario's vehicle (its magnets and sections); ``history``: the comfort history kept, s
+    (at least two samples, at most :data:`.metrics.running.MAX_HISTORY` samples).
+    """
+    from .metrics.running import history_samples, RunningKpis
+    from .step.outputs import StepOutputs
+    mag, kp, dt = scenario.magnet, scenario.kpi, scenario.simulation.dt
+    lay = scenario.vehicle.layout
+    return RunningKpis(dt, StepOutputs.PER_MAGNET, lay.n_magnets, StepOutputs.PER_SECTION,
+                       lay.n_sections, history_samples(history, dt),
+                       gap_margin=kp.gap_margin, h_contact=mag.h_contact, i_min=mag.i_min,
+                       i_max=mag.i_max, comfort_limit=kp.comfort_limit)
+
+
 def kpis(scenario: Scenario, result: RunResult, settle_time: float = 0.0) -> dict:
     """Return the key figures of ``result``, a run of ``scenario``, after ``settle_time`` (s)."""
     keep = result.t >= settle_time
