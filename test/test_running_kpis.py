@@ -153,9 +153,9 @@ def test_contact_a_reset_and_a_single_section():
     lay, gap, current, acc = _known(sections=1)
     gap[:, 0] = 0.001
     tracker = _tracked(lay, gap, current, acc, block=7)
-    assert tracker.figures()['contact'] is False
+    assert tracker.figures()['contact'] is False and tracker.result()['contact'] is False
     tracker.mark_contact()  # a step that closed a gap is a fault, never a sample
-    assert tracker.figures()['contact'] is True
+    assert tracker.figures()['contact'] is True and tracker.result()['contact'] is True
     assert tracker.figures()['time_below_gap_margin_s'] == pytest.approx(40 * DT)
     tracker.reset()  # forgets every sample, and the contact
     with pytest.raises(ValueError, match='no samples'):

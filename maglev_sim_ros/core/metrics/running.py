@@ -165,6 +165,7 @@ class RunningKpis:
     def mark_contact(self) -> None:
         """Note a contact the samples do not show (a step that closed a gap; module docstring)."""
         self._contact_marked = True
+        self._result = None
 
     def figures(self) -> dict:
         """
