@@ -28,6 +28,8 @@ maglev_sim:
     on_fault: ""                    # stop | reset | exit (code 3) | "" = exit if duration > 0, else stop
     max_gap: 0.05                   # m; a larger gap is a diverging state
     diagnostics_period: 1.0         # s between /diagnostics messages
+    comfort_window: 10.0            # s: the diagnostics' ride comfort is of the trailing window
+    comfort_history: 300.0          # (ro) s of history for the final ride comfort (summary)
     record: ""                      # (ro) MCAP file to record to (rosbag2 form); "" = no recording
     record_overwrite: false         # (ro) replace an existing record file; false: exit 2 instead
     # sensors and coils (ideal by default: every figure of the ideal model holds)

@@ -194,6 +194,50 @@ def test_a_reset_takes_the_run_back_to_the_equilibrium(scenario_stepper):
     assert run.steps_total == 5  # good steps count across resets
 
 
+def test_the_key_figures_are_of_the_good_steps_since_the_start_or_the_last_reset(
+        scenario_stepper):
+    from maglev_sim_ros.core.metrics.comfort import ride_comfort
+    from maglev_sim_ros.core.simulation import scenario_kpis
+    from test_kpi import assert_kpis_equal
+    run, loop, _, _ = _run(scenario_stepper, mode='fast')
+    sc, kpis = run.settings.scenario, run.kpis
+    dt = sc.simulation.dt
+    samples = [scenario_stepper.out.as_dict()]  # the initial state is the first
+    for _ in range(60):
+        out, gaps, fault = run.checked(loop.step, None, run.next_speed())
+        run.took(out, gaps)
+        samples.append(out.as_dict())
+    gap, current, acc = (np.array([s[k] for s in samples])
+                         for k in ('gap', 'current', 'section_acceleration'))
+    expect = scenario_kpis(sc, dt, gap, current, acc)
+    assert_kpis_equal(kpis.summary(), expect)
+    # the diagnostics: the figures at once, every digit; the comfort of the trailing window
+    # (here 20 steps) once housekeeping has evaluated it
+    t = scenario_stepper.t
+    first = kpis.diagnostics(t, 0.02)
+    assert first['min_gap_m'] == repr(expect['min_gap_m']) and first['contact'] is False
+    assert first['section_1/peak_accel_m_s2'] == repr(expect['peak_car_body_accel_m_s2'])
+    assert first['section_1/a_w_m_s2'] == first['comfort_duration_s'] == 'nan'
+    kpis.advance()
+    later = kpis.diagnostics(t, 0.02)
+    window = ride_comfort(acc[-20:, 0], dt)
+    assert later['section_1/a_w_m_s2'] == later['max_a_w_m_s2'] == repr(window['a_w_m_s2'])
+    assert later['section_1/sperling_wz'] == repr(window['sperling_wz'])
+    assert later['comfort_duration_s'] == repr(20 * dt)
+    assert later['comfort_window_end_s'] == repr(t)
+    final = kpis.diagnostics(t, 0.02, final=True)  # the whole run's, as the summary
+    assert final['section_1/mtvv_m_s2'] == repr(expect['sections'][0]['mtvv_m_s2'])
+    assert final['comfort_duration_s'] == repr(61 * dt)
+    # a contact is a fault, not a sample: the figures say it; a reset starts them anew
+    run.fault(Fault('contact_events', 'contact: magnet 3'))
+    assert kpis.summary()['contact'] is True and kpis.diagnostics(t, 0.02)['contact'] is True
+    loop.reset()
+    run.restarted()
+    k = kpis.summary()
+    assert k['samples'] == 1 and k['contact'] is False and k['min_gap_m'] == min(
+        scenario_stepper.out.gap)
+
+
 def test_the_command_timeout_rules_with_a_fake_clock(scenario_stepper):
     run, loop, clock, log = _run(scenario_stepper, controller='external', mode='fast',
                                  command_timeout=0.1, on_command_timeout='internal')

@@ -232,6 +232,14 @@ SIM_PARAMETERS = (
                   'm', False, _positive),
     ParameterSpec('diagnostics_period', 1.0, 'wall-clock seconds between /diagnostics '
                   'messages', False, _positive),
+    ParameterSpec('comfort_window', 10.0, 'the trailing sim seconds whose ride comfort '
+                  '(ISO 2631-1 a_w and MTVV, Sperling Wz per section) the diagnostics carry '
+                  'while the run goes on, s; at most comfort_history', False, _positive),
+    ParameterSpec('comfort_history', 300.0, 'the sim seconds of car-body acceleration kept '
+                  'for the ride comfort of the final diagnostics and the summary, s: the '
+                  'whole run (since the last reset) while it is no longer, then its trailing '
+                  'comfort_history s; 8 bytes a section and step, at most 600 000 steps',
+                  True, _positive),
     ParameterSpec('record', '', 'MCAP file to record the run to, in the form rosbag2 writes '
                   '(every published and received message, stamped with sim time); empty = '
                   'no recording. A write error stops the recording, not the simulation',
@@ -341,6 +349,8 @@ class SimSettings:
     faults: Any = None  # a core.sensing.faults.FaultSchedule, or None
     pipeline: str = 'auto'
     receive_priority: str = 'idle'
+    comfort_window: float = 10.0
+    comfort_history: float = 300.0
 
     @property
     def deceleration(self) -> float:

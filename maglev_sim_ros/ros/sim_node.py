@@ -44,6 +44,15 @@ Recording (parameter ``record``)
     The recorder writes in another process; the loop pays a copy per message. See
     docs/ros_interface.md.
 
+Key figures (:mod:`.kpi_report`)
+    The run's KPIs since the start or the last reset (a reset starts them anew): the
+    smallest gap, the time below the gap margin, contact, the largest current and the
+    currents at a limit, the peak car-body acceleration against the comfort limit and per
+    section the ride comfort (ISO 2631-1 ``a_w`` and MTVV, Sperling's Wz), fed by every good
+    step whatever steps the core; in every diagnostics message (the comfort of the trailing
+    ``comfort_window`` s while running, of the whole ``comfort_history`` in the last one)
+    and as the summary's ``kpis``.
+
 Stop (:mod:`.shutdown`)
     SIGINT and SIGTERM only ask for the stop; housekeeping sees the request (within
     ``HOUSEKEEPING_PERIOD``), the loop ends after the step in progress and publishes the last
@@ -55,6 +64,7 @@ from __future__ import annotations
 
 import collections
 import json
+import math
 import sys
 import time
 
@@ -189,13 +199,13 @@ class MaglevSimNode(Node):
         """Say whether a scene would be seen: recorded, or subscribed to."""
         return self.recording.recorder is not None or self.publishing.subscribers('scene') > 0
 
-    def _publish_diagnostics(self) -> None:
-        """Publish the diagnostics: status, real-time factor since the last, counters."""
+    def _publish_diagnostics(self, final: bool = False) -> None:
+        """Publish the diagnostics (``final``: the run's last): status, rates, KPIs, counters."""
         run = self.run
         now = time.perf_counter()
         rtf = run.rate_since_last(now)
         level, text = run.control.status(run.counters, self.recording.status)
-        values = self._diagnostics_values(rtf)
+        values = self._diagnostics_values(rtf, final)
         values['wall_s'] = repr(run.wall_elapsed(now))  # every digit: analyze's RTF
         values.update(run.counters)
         stamp_ns = self.stamp_ns()
@@ -203,22 +213,20 @@ class MaglevSimNode(Node):
         self.publishing.emit('diagnostics', m.serialize_exact(
             m.diagnostics_message(stamp_ns, level, text, values)), stamp_ns)
 
-    def _diagnostics_values(self, real_time_factor: float) -> dict:
-        """Return the diagnostics values now, before ``wall_s`` and the counters."""
+    def _diagnostics_values(self, real_time_factor: float, final: bool = False) -> dict:
+        """Return the diagnostics values now (the state, the KPIs), before ``wall_s``, counters."""
         run, stepper = self.run, self.stepper
         st, ctl = run.settings, run.control
-        return collections.OrderedDict(
+        values = collections.OrderedDict(
             mode=st.mode, controller=st.controller, sim_time=stepper.t,
             steps=stepper.n_steps, real_time_factor=real_time_factor,
             max_lateness_ms=self.pacing.max_lateness * 1e3,
             max_command_wait_ms=run.lockstep.max_wait * 1e3,
             kernel_load_s=self.kernel_load_s, speed=stepper.V,
             target_speed=run.ramp.target, paused=ctl.paused, fault=ctl.fault,
-            recording=self.recording.status, record=st.record, pipeline=self.pipeline_status())
-
-    def pipeline_status(self) -> str:
-        """Return ``on`` where fast mode's pipeline steps the core, else ``off (<why>)``."""
-        return 'on' if self.stepping.pipelined else f'off ({self.stepping.note})'
+            recording=self.recording.status, record=st.record, pipeline=self.stepping.status)
+        values.update(run.kpis.diagnostics(stepper.t, st.comfort_window, final))
+        return values
 
     # ------------------------------------------------------------------ services, params
     def _resumed(self) -> None:
@@ -276,6 +284,7 @@ class MaglevSimNode(Node):
         # a few us; the executor once a second, in realtime only while paused
         self.service_poller.serve(now, run.settings.mode != 'realtime' or ctl.paused)
         self.injection.serve()
+        run.kpis.advance()  # one section of the diagnostics' comfort window
         if ctl.take_reset():
             self._reset()
         if self.recording.recorder is not None:
@@ -351,7 +360,7 @@ class MaglevSimNode(Node):
                     self._publish_clock()
         run.loop_ended()
         if self.context.ok():
-            self._publish_diagnostics()
+            self._publish_diagnostics(final=True)
 
     def executor_spin_once(self, timeout_s: float) -> None:
         """Serve at most one service or parameter callback, waiting up to ``timeout_s``."""
@@ -368,7 +377,7 @@ class MaglevSimNode(Node):
         super().destroy_node()
 
     def summary(self) -> dict:
-        """Return what the run did: counters, real-time factor, peaks (SI units)."""
+        """Return what the run did: counters, real-time factor, peaks, ``kpis`` (SI units)."""
         run, pace = self.run, self.pacing
         st, wall, steps, stats = run.settings, run.wall_s, run.steps_total, run.stats
         sim_time = steps * st.dt
@@ -380,14 +389,11 @@ class MaglevSimNode(Node):
             max_car_body_acceleration_m_s2=stats.peak_acc, min_gap_m=stats.min_gap,
             max_gap_m=stats.max_gap, max_lateness_ms=pace.max_lateness * 1e3,
             max_command_wait_ms=run.lockstep.max_wait * 1e3, fault=run.control.fault,
-            digest=stats.digest, pipeline=self.pipeline_status())
+            digest=stats.digest, pipeline=self.stepping.status, kpis=run.kpis.summary())
         out.update(run.counters)
         out['published'] = self.publishing.published()
         out.update(self.recording.summary())
-        lat = pace.lateness
-        if lat is not None and lat.count:
-            out['p99_lateness_ms'] = lat.percentile(99.0) * 1e3
-            out['drift_ms'] = lat.last * 1e3
+        out.update(pace.lateness_summary())
         return out
 
 
@@ -418,6 +424,15 @@ def print_summary(summary: dict) -> None:
           f"real-time factor {summary['real_time_factor']:.2f}; peak car-body "
           f"acceleration {summary['max_car_body_acceleration_m_s2']:.4f} m/s^2, "
           f"min gap {summary['min_gap_m'] * 1e3:.3f} mm", flush=True)
+    k = summary['kpis']
+    worst = [max((s[key] for s in k['sections'] if key in s), default=math.nan)
+             for key in ('a_w_m_s2', 'mtvv_m_s2', 'sperling_wz')]
+    print(f"{NODE_NAME}: key figures: {k['time_below_gap_margin_s']:.3f} s below the "
+          f"{k['gap_margin_m'] * 1e3:g} mm gap margin, "
+          f"{'contact' if k['contact'] else 'no contact'}, max current "
+          f"{k['max_current_a']:.2f} A ({k['currents_at_limit']} at a limit); ride comfort of "
+          f'the worst section: a_w {worst[0]:.4f} m/s^2, MTVV {worst[1]:.4f} m/s^2, Wz '
+          f'{worst[2]:.2f}', flush=True)
     if summary['record']:
         n = sum(summary['recorded'].values())
         print(f"{NODE_NAME}: recording {summary['recording']}: {n} messages in "

@@ -87,6 +87,17 @@ class Pacing:
         self._anchor_wall, self._anchor_step = 0.0, 0  # realtime: deadline of step 0
         self._next_drain = 0.0
 
+    def lateness_summary(self) -> dict:
+        """
+        Return realtime's lateness for the summary: ``p99_lateness_ms``, ``drift_ms``.
+
+        Empty in the other modes, or before a step.
+        """
+        lat = self.lateness
+        if lat is None or not lat.count:
+            return {}
+        return {'p99_lateness_ms': lat.percentile(99.0) * 1e3, 'drift_ms': lat.last * 1e3}
+
     def reanchor(self) -> None:
         """Restart realtime's deadline sequence from now (after start, pause or reset)."""
         self._anchor_wall = time.perf_counter()

@@ -109,6 +109,7 @@ class PipelinedStepping:
     """
 
     pipelined = True
+    status = 'on'  # the diagnostics' and the summary's pipeline
 
     def __init__(self, spec: LoopSpec, stepper, loop, check, goes_on, log):
         """Start the worker from ``spec`` (it builds its loop meanwhile)."""

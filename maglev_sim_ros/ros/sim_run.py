@@ -11,6 +11,8 @@ whatever carries the messages. :class:`SimRun` owns
 - the speed ramp, the run statistics (peaks, digest), the run control (pause, single steps,
   reset and stop requests, the fault), the lockstep bookkeeping and the command policy
   (:mod:`.run_logic`),
+- the run's key figures (:class:`.kpi_report.KpiReport`: fed the true outputs of the initial
+  state and of every good step, started anew by a reset),
 - the count of good steps (``steps_total``, across resets), the exit code and the step
   loop's wall time.
 
@@ -37,6 +39,7 @@ import collections
 import dataclasses
 from typing import NamedTuple
 
+from .kpi_report import KpiReport
 from .params import check_runtime_change, runtime_settings
 from .run_logic import (CommandPolicy, COUNTERS, Lockstep, RunControl, RunStats, SpeedRamp,
                         ThrottledLog)
@@ -91,6 +94,8 @@ class SimRun:
         self.counters = collections.OrderedDict((k, 0) for k in COUNTERS)
         self.ramp = speed_ramp(settings, stepper.s)  # the target speed, or a trip
         self.stats = RunStats()  # peaks and digest of the run's outputs
+        self.kpis = KpiReport(settings)  # the key figures since the start or the last reset
+        self._track_kpis = self.kpis.tracker.add
         self.control = RunControl()  # pause, single steps, reset and stop, the fault
         self.lockstep = Lockstep(clock, STARTUP_TIMEOUT)
         self.policy = CommandPolicy(clock)  # external currents, timeouts
@@ -100,6 +105,7 @@ class SimRun:
         self._t_start = None  # clock() when the step loop started
         self._last_rate = (clock(), 0)  # (clock, steps_total) of the last diagnostics
         self.stats.track(stepper.out)
+        self._track_kpis(stepper.out)
 
     # ------------------------------------------------------------------ a step
     def next_speed(self):
@@ -159,13 +165,14 @@ class SimRun:
         """
         Count and track a good step's outputs ``out`` (gap extremes ``gaps``, m).
 
-        Returns whether the step's state is published (every ``publish_every``-th step;
-        the others publish only ``clock``).
+        The run statistics and the key figures take it in. Returns whether the step's state
+        is published (every ``publish_every``-th step; the others publish only ``clock``).
         """
         self.steps_total += 1
         if out.currents_clipped:
             self.counters['currents_clipped'] += out.currents_clipped
         self.stats.track(out, gaps)
+        self._track_kpis(out)
         return self.stepper.n_steps % self.settings.publish_every == 0
 
     def fault(self, fault: Fault) -> str:
@@ -177,6 +184,8 @@ class SimRun:
         """
         if fault.counter:
             self.counters[fault.counter] += 1
+        if fault.counter == 'contact_events':  # the key figures' contact (no sample shows it)
+            self.kpis.contact()
         self.counters['faults'] += 1
         self._error('fault', fault.text)
         policy = self.settings.on_fault
@@ -187,7 +196,7 @@ class SimRun:
         return policy
 
     def restarted(self) -> None:
-        """Take the run back to the static equilibrium the stepper was reset to."""
+        """Take the run back to the static equilibrium the stepper was reset to (new figures)."""
         out = self.stepper.out
         self.counters['resets'] += 1
         self.control.restarted()
@@ -195,6 +204,7 @@ class SimRun:
         self.lockstep.reset()
         self.policy.restart()
         self.stats.track(out)
+        self.kpis.restart(out)
 
     # ------------------------------------------------------------------ commands
     def currents_now(self):

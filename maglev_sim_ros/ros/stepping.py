@@ -15,7 +15,8 @@ One job: make the run's steps on the core. The node holds one stepping object an
 - ``start()`` before step 0 and ``close()`` at the end;
 - ``pipelined`` (the core steps in a process of its own), ``gone`` (that process can no
   longer be used: the node steps in its own process from then on, from the static
-  equilibrium) and ``note`` (why the pipeline is off: the summary's ``pipeline``).
+  equilibrium), ``note`` (why the pipeline is off) and ``status`` (the diagnostics' and the
+  summary's ``pipeline``: ``on``, or ``off (<note>)``).
 
 Two implementations: :class:`LocalStepping` here (the core in the node's process, what
 every mode but fast does) and :class:`.sim_pipeline.PipelinedStepping` (fast mode's core
@@ -41,6 +42,11 @@ class LocalStepping:
         self._make = loop.step
         self._check = check
         self.note = note
+
+    @property
+    def status(self) -> str:
+        """Return ``off (<why>)``: the core steps in the node's process."""
+        return f'off ({self.note})'
 
     def start(self) -> None:
         """Nothing to wait for: the core is here."""
