@@ -14,6 +14,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
@@ -24,6 +25,7 @@ from maglev_sim_ros.tools import analyze as an  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from recording_fixtures import write_fixture  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from test_kpi import assert_kpis_equal  # noqa: E402
 
 BIN = Path(sys.executable).parent
 ANALYZE = BIN / 'analyze'
@@ -217,12 +219,21 @@ def record_sim(path, **params):
 
 
 def assert_summary_equal(node, s):
+    """
+    Assert that analyze's summary of a recording is the node's of the run.
+
+    The key figures too, to round-off (the same samples through the same functions), when
+    the run had no reset: the node's are of the samples since the last reset, analyze's of
+    the whole file.
+    """
     why = json.dumps({'node': node, 'analyze': s})
     for key, value in node.items():
-        if key in NOT_RECORDED:
+        if key in NOT_RECORDED or (key == 'kpis' and node['resets']):
             continue
         assert key in s, (key, why)
-        if key in SIX_DIGITS:
+        if key == 'kpis':
+            assert_kpis_equal(value, s[key])
+        elif key in SIX_DIGITS:
             assert s[key] == pytest.approx(value, rel=1e-5, abs=1e-9), (key, why)
         else:
             assert s[key] == value, (key, why)
@@ -259,6 +270,22 @@ def test_summary_json_equals_the_summary_the_node_printed(tmp_path):
     assert s['max_midspan_displacement_m'] == max(abs(x) for x in mid) > 0.0
     header, rows = read_csv(out / 'diagnostics.csv')
     assert rows[-1][header.index('wall_s')] == repr(node['wall_s'])
+    # the last diagnostics carry the key figures, every digit: the summary's, analyze's
+    last = dict(zip(header, rows[-1]))
+    kpis = s['kpis']
+    for key in ('min_gap_m', 'time_below_gap_margin_s', 'max_current_a',
+                'peak_car_body_accel_m_s2'):
+        assert float(last[key]) == pytest.approx(kpis[key], rel=1e-12, abs=1e-15), key
+    assert last['contact'] == last['comfort_limit_exceeded'] == 'false'
+    assert int(last['currents_at_limit']) == kpis['currents_at_limit']
+    (section,) = kpis['sections']
+    for key in ('peak_accel_m_s2', 'a_w_m_s2', 'mtvv_m_s2', 'sperling_wz'):
+        assert float(last[f'section_1/{key}']) == pytest.approx(section[key], rel=1e-9), key
+    assert float(last['max_a_w_m_s2']) == float(last['section_1/a_w_m_s2']) > 0.0
+    assert float(last['comfort_duration_s']) == pytest.approx(0.501)  # the whole run
+    # the messages before it: the figures then (the smallest gap only ever falls)
+    before = [float(dict(zip(header, r))['min_gap_m']) for r in rows[:-1]]
+    assert before == sorted(before, reverse=True) and before[-1] >= kpis['min_gap_m']
     for name in PLOTS:
         assert (out / name).stat().st_size > 10_000, name
 
@@ -373,6 +400,25 @@ def test_a_run_with_a_reset_gives_the_node_summary(tmp_path):
     s = json.loads((tmp_path / 'out' / 'summary.json').read_text())
     assert_summary_equal(node, s)
     assert s['duration_s'] > 6.0  # the log time went on across the reset
+    # the node's key figures are of the samples since the reset (its initial state on),
+    # read from analyze's CSVs (every value exact)
+    from maglev_sim_ros.core.simulation import scenario_kpis
+    from maglev_sim_ros.ros.params import settings_from_values
+    columns = {}
+    for name, ends in (('magnet_states', '/position'), ('magnet_feedback', '/current'),
+                       ('car_body_accel', 'accel.linear.z')):
+        header, rows = read_csv(tmp_path / 'out' / f'{name}.csv')
+        keep = [j for j, h in enumerate(header) if h.endswith(ends)]
+        columns[name] = np.array([[float(r[j]) for j in keep] for r in rows])
+        if name == 'magnet_states':
+            stamps = [r[header.index('stamp_ns')] for r in rows]  # 0 at a reset
+    start = len(stamps) - 1 - stamps[::-1].index('0')
+    assert start > 300 and len(stamps) == node['steps'] + 2  # two initial states
+    expect = scenario_kpis(settings_from_values({}).scenario, 1e-3,
+                           *(a[start:] for a in columns.values()))
+    assert node['kpis']['samples'] == expect['samples'] == node['steps'] + 2 - start
+    assert_kpis_equal(node['kpis'], expect)
+    assert s['kpis']['samples'] == node['steps'] + 2  # analyze's: the whole file
 
 
 @pytest.mark.ros

@@ -147,3 +147,19 @@ def test_analyze_keeps_the_truth_apart_from_the_sensed_state(peer, tmp_path):
     s = Run(path).summary()
     assert s['state_every_step'] is True and s['kpis']['samples'] == 501, s['kpis']
     assert s['recorded']['/truth/magnet_states'] == 501
+    # the node's key figures are of the true state, step by step (analyze's of the sensed)
+    from geometry_msgs.msg import AccelStamped
+    from maglev_sim_ros.core.simulation import scenario_kpis
+    from maglev_sim_ros.ros.params import settings_from_values
+    from test_kpi import assert_kpis_equal
+    node = summary_of(out)['kpis']
+    gap = np.array([x.position for x in _series(path, '/truth/magnet_states')])
+    feedback = _series(path, '/truth/magnet_feedback')
+    current = [j for j, name in enumerate(feedback[0].name) if name.endswith('/current')]
+    rec = open_recording(path)
+    acc = [deserialize_message(r.data, AccelStamped).accel.linear.z
+           for r in rec.messages(['/car_body/accel'])]
+    expect = scenario_kpis(settings_from_values({}).scenario, 1e-3, gap,
+                           np.array([x.position for x in feedback])[:, current], acc)
+    assert_kpis_equal(node, expect)
+    assert node['min_gap_m'] < s['kpis']['min_gap_m'] - 1e-4  # the true gap closed up

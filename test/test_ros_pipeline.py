@@ -74,11 +74,14 @@ def test_a_pipelined_ramp_publishes_and_records_what_the_node_steps_itself(peer,
     (on, rec_on), (off, rec_off) = runs['always'], runs['never']
     assert on['pipeline'] == 'on' and off['pipeline'] == 'off (pipeline never)'
     assert on['steps'] == off['steps'] == 5000 and on['faults'] == off['faults'] == 0
-    for key in ('digest', 'min_gap_m', 'max_car_body_acceleration_m_s2', 'published'):
+    for key in ('digest', 'min_gap_m', 'max_car_body_acceleration_m_s2', 'published', 'kpis'):
         if key == 'published':  # diagnostics and scenes go by wall time
             on[key] = {k: v for k, v in on[key].items() if k in STATE_TOPICS}
             off[key] = {k: v for k, v in off[key].items() if k in STATE_TOPICS}
         assert on[key] == off[key], key
+    # the key figures saw every step the worker made: the run statistics' extremes
+    assert on['kpis']['samples'] == 5001 and on['kpis']['min_gap_m'] == on['min_gap_m']
+    assert on['kpis']['peak_car_body_accel_m_s2'] == on['max_car_body_acceleration_m_s2']
     for topic, mtype in STATE_TOPICS.items():
         assert len(rec_on[topic]) == len(rec_off[topic]) == 5001, topic
         # every field of every message (the CDR padding bytes are not part of a message)
@@ -104,6 +107,7 @@ def test_a_pipelined_sensed_loop_with_voltage_coils_steps_as_the_node_itself(pee
     (on, rec_on), (off, rec_off) = runs['always'], runs['never']
     assert on['pipeline'] == 'on' and on['steps'] == off['steps'] == 2000
     assert on['digest'] == off['digest'] and on['faults'] == off['faults'] == 0
+    assert on['kpis'] == off['kpis'] and on['kpis']['samples'] == 2001  # the true outputs'
     topics = {**STATE_TOPICS, '/truth/magnet_states': m.JointState,
               '/truth/magnet_feedback': m.JointState}
     for topic, mtype in topics.items():

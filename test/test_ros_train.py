@@ -20,6 +20,7 @@ from maglev_sim_ros.tools.analyze import Run  # noqa: E402
 from maglev_sim_ros.tools.analyze_plots import plot_runs  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
+from test_kpi import assert_kpis_equal  # noqa: E402
 from test_ros_record import _read_rosbags  # noqa: E402
 from test_ros_sim import _lockstep_run, SIM, summary_of  # noqa: E402
 
@@ -63,6 +64,17 @@ def test_a_three_section_train_in_lockstep_with_gap_controller_records_every_sec
     assert summary['max_car_body_acceleration_m_s2'] == pytest.approx(peaks['section_1'],
                                                                       rel=1e-12)
     assert 'car_body_acceleration.png' in plot_runs([run], tmp_path)
+    # the node's key figures of the lockstep run, every section's: analyze's of the file,
+    # and its last diagnostics carry them, section by section
+    assert_kpis_equal(s['kpis'], summary['kpis'])
+    sections = s['kpis']['sections']
+    assert [sec['peak_accel_m_s2'] for sec in sections] == [peaks[k] for k in run.sections]
+    last = run.diagnostics[-1][2]
+    for name, sec in zip(run.sections, sections):
+        for key in ('peak_accel_m_s2', 'a_w_m_s2', 'mtvv_m_s2', 'sperling_wz'):
+            assert float(last[f'{name}/{key}']) == sec[key], (name, key)
+    assert float(last['max_a_w_m_s2']) == max(sec['a_w_m_s2'] for sec in sections)
+    assert float(last['peak_car_body_accel_m_s2']) == max(peaks.values())
 
 
 def test_a_one_section_command_to_a_train_is_refused_and_counted(peer):
