@@ -238,6 +238,18 @@ def test_the_key_figures_are_of_the_good_steps_since_the_start_or_the_last_reset
         scenario_stepper.out.gap)
 
 
+def test_the_documented_key_figures_are_the_diagnostics_keys(scenario_stepper):
+    import re
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'ros_interface.md').read_text()
+    part = doc[doc.index('### Key figures'):doc.index('## Modes')]
+    documented = {name.replace('<section>', 'section_1')
+                  for line in part.splitlines() if line.startswith('| `')
+                  for name in re.findall(r'`([a-z_0-9<>/]+)`', line.split('|')[1])}
+    run, _, _, _ = _run(scenario_stepper)
+    assert set(run.kpis.diagnostics(0.0, 10.0)) == documented
+
+
 def test_the_command_timeout_rules_with_a_fake_clock(scenario_stepper):
     run, loop, clock, log = _run(scenario_stepper, controller='external', mode='fast',
                                  command_timeout=0.1, on_command_timeout='internal')

@@ -72,7 +72,9 @@ summary.json
     ``kpis`` (:meth:`Run.kpis`: the minimum gap,
     the time below the 3 mm gap margin, contact, currents at their limits, the peak
     car-body acceleration against 0.6 m/s^2 and per section the ISO 2631-1 weighted r.m.s.
-    ``a_w_m_s2``, its ``mtvv_m_s2`` and Sperling's ``sperling_wz``).
+    ``a_w_m_s2``, its ``mtvv_m_s2`` and Sperling's ``sperling_wz``; the node's summary has
+    them too, of the true state since its last reset: the same for a run without a reset,
+    of the default scenario, with ideal sensors).
 
     The peaks and the digest equal the node's only when the state was published every
     step (``publish_rate`` 0, the default): ``state_every_step`` says whether it was; if
