@@ -43,9 +43,13 @@ class GuidewayDefects(Irregularity):
     def __init__(self, base: Irregularity, span_length: float):
         self.base = base
         self.L = float(span_length)  # m
-        self.kind = 'defects'
         self.period = np.inf
         self._on = {}  # key -> (kind, span, value)
+
+    @property
+    def kind(self) -> str:
+        """Return the base's kind while no defect is on (``none``: not evaluated), else defects."""
+        return 'defects' if self._on else self.base.kind
 
     def switch(self, key, kind: str, span: int, value: float, on: bool) -> None:
         """Switch the defect ``key`` (``kind`` on span ``span``, ``value`` m) on or off."""
