@@ -97,16 +97,17 @@ def test_a_stopped_reliable_reader_does_not_stall_the_node(peer):
     reader = subprocess.Popen([sys.executable, '-c', STOPPED_READER], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        # 15 s of sim: 15 001 messages a topic, 1 500 times the writer's keep-last 10
-        p = peer.sim(mode='fast', duration=15.0, scene_rate=30.0, pipeline='never')
+        # 60 s of sim: long enough (10 s of wall time or more) for the reader to match it
+        # before it ends, and 60 001 messages a topic, 6 000 times the writer's keep-last 10
+        p = peer.sim(mode='fast', duration=60.0, scene_rate=30.0, pipeline='never')
         assert reader.stdout.readline().strip() == 'matched', reader.stderr.read()[-2000:]
         os.kill(reader.pid, signal.SIGSTOP)  # no reads, no acknowledgements from here on
         out, err = p.communicate(timeout=240)  # a publish that waited would not end here
         assert p.returncode == 0, err[-2000:]
         s = summary_of(out)
-        assert s['steps'] == 15_000 and s['faults'] == 0
+        assert s['steps'] == 60_000 and s['faults'] == 0
         for topic in ('/magnet_states', '/car_body/accel', '/vehicle_state'):
-            assert s['published'][topic] == 15_001, topic
+            assert s['published'][topic] == 60_001, topic
         assert s['published']['/scene'] > 10
     finally:
         os.kill(reader.pid, signal.SIGCONT)
