@@ -63,14 +63,14 @@ def _peak_error(a, b):
     return abs(np.max(np.abs(a)) / np.max(np.abs(b)) - 1.0)
 
 
-@pytest.mark.parametrize('dt, duration', [
-    (0.036, 20.0), (0.002, 6.0), pytest.param(0.002, 20.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize('dt, duration', [(0.036, 20.0), (0.002, 6.0)])
 def test_tongji_test_line(dt, duration):
     """
     The paper's verification case.
 
-    10-DOF vehicle, 25 km/h, 50 elements per span, at the paper's dt = 0.036 s and at 2 ms, for 20
-    s (6 s at 2 ms outside the slow set).
+    10-DOF vehicle, 25 km/h, 50 elements per span, at the paper's dt = 0.036 s for its 20 s
+    and at 2 ms for 6 s (the whole 20 s at 2 ms gave the same agreement, for four times the
+    time of the suite's longest core test).
 
     The Tongji girder's damping is mass-proportional only (the fitted stiffness-proportional
     coefficient is negative and clipped to 0), so the joints' enrichment is undamped: the

@@ -39,8 +39,9 @@ runs the variants below. Groups (:func:`explain_study`):
     The smooth guideway at the critical speed V_c1 (Eq. 11): the centre's and the ends'
     peaks and the dominant frequency of each, against the bounce and pitch modes.
 
-Quick (``--quick``): fewer points per group (one speed for the ratios, two amplitudes, no
-whole-decade grid), windows of 2 + 4 spans; for tests.
+Quick (``--quick``): fewer points per group (one speed for the ratios, two amplitudes, two
+speeds of the Fig. 8 variants, two changes at k_s = 1e8 N/m and no whole-decade grid),
+windows of 2 + 4 spans; for tests.
 """
 
 from __future__ import annotations
@@ -242,11 +243,12 @@ def explain_study(scenario: Scenario, runner=None, quick: bool = False) -> tuple
               window=(0.0, sum(window)))
     # the k_s = 1e8 plateau's sensitivity
     hi = sc300.with_values(**{'vehicle.k_s': 1e8})
-    for name, changes in (('as it is', {}), ('k_a=0', {'magnet.k_a': 0.0}),
-                          ('k_v=20', {'magnet.k_v': 20.0}), ('k_v=80', {'magnet.k_v': 80.0}),
-                          ('285 km/h', {'simulation.speed': 285 / 3.6}),
-                          ('315 km/h', {'simulation.speed': 315 / 3.6})):
-        c.add('k_s_plateau', name, hi.with_values(**changes))
+    changes = (('as it is', {}), ('k_a=0', {'magnet.k_a': 0.0}),
+               ('k_v=20', {'magnet.k_v': 20.0}), ('k_v=80', {'magnet.k_v': 80.0}),
+               ('285 km/h', {'simulation.speed': 285 / 3.6}),
+               ('315 km/h', {'simulation.speed': 315 / 3.6}))
+    for name, change in changes[::3] if quick else changes:
+        c.add('k_s_plateau', name, hi.with_values(**change))
     for k in () if quick else np.logspace(2, 8, 7):
         c.add('k_s_plateau', f'decade k_s={k:g}', sc300.with_values(**{'vehicle.k_s': k}))
     # the Fig. 8 minimum under the paper's possible choices
@@ -256,7 +258,7 @@ def explain_study(scenario: Scenario, runner=None, quick: bool = False) -> tuple
                 'dt = 0.25 m / V': None,
                 'Rayleigh in rad/s': {'guideway.f_1': g.f_1 / (2 * math.pi),
                                       'guideway.f_2': g.f_2 / (2 * math.pi)}}
-    for v in np.arange(200.0, 401.0, 100.0 if quick else 25.0):
+    for v in (250.0, 350.0) if quick else np.arange(200.0, 401.0, 25.0):
         for name, changes in variants.items():
             sc = _kmh(scenario, v)
             if changes is None:
