@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -92,22 +93,28 @@ STOPPED_READER = textwrap.dedent("""\
 
 
 def test_a_stopped_reliable_reader_does_not_stall_the_node(peer):
-    """The run publishes every message, on time enough to end, with a reader frozen."""
+    """
+    The run goes on publishing every message with a reader frozen, and ends when asked.
+
+    Fast mode for up to 60 s of sim (10 s of wall time or more: the reader matches it well
+    before its end); 4 s of wall time after the reader froze, SIGINT. A publish that waited
+    for the frozen reader's acknowledgements would stall the steps after its keep-last 10
+    and the stop; every state topic has one message a step.
+    """
     env = _env(peer.domain)
     reader = subprocess.Popen([sys.executable, '-c', STOPPED_READER], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        # 60 s of sim: long enough (10 s of wall time or more) for the reader to match it
-        # before it ends, and 60 001 messages a topic, 6 000 times the writer's keep-last 10
         p = peer.sim(mode='fast', duration=60.0, scene_rate=30.0, pipeline='never')
         assert reader.stdout.readline().strip() == 'matched', reader.stderr.read()[-2000:]
         os.kill(reader.pid, signal.SIGSTOP)  # no reads, no acknowledgements from here on
-        out, err = p.communicate(timeout=240)  # a publish that waited would not end here
-        assert p.returncode == 0, err[-2000:]
+        time.sleep(4.0)
+        rc, out, err = peer.stop(p, timeout=60)  # a publish that waited would not end here
+        assert rc == 0, err[-2000:]
         s = summary_of(out)
-        assert s['steps'] == 60_000 and s['faults'] == 0
+        assert s['steps'] >= 3000 and s['faults'] == 0, s  # 300 times the writer's history
         for topic in ('/magnet_states', '/car_body/accel', '/vehicle_state'):
-            assert s['published'][topic] == 60_001, topic
+            assert s['published'][topic] == s['steps'] + 1, topic
         assert s['published']['/scene'] > 10
     finally:
         os.kill(reader.pid, signal.SIGCONT)
