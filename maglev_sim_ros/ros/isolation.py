@@ -12,10 +12,9 @@ ephemeral range) is ever used.
 import contextlib
 import os
 import random
-import signal
-import subprocess
 import sys
 
+from .processes import interrupt  # noqa: F401 (the tests' and benchmarks' too)
 
 _held = contextlib.ExitStack()
 
@@ -58,20 +57,3 @@ def isolated_env(domain: int, log_dir: str | None = None) -> dict:
     if log_dir is not None:
         env.setdefault('ROS_LOG_DIR', log_dir)
     return env
-
-
-def interrupt(proc: subprocess.Popen, timeout: float) -> None:
-    """
-    End ``proc`` as Ctrl-C would (SIGINT).
-
-    It is killed if it is still there after ``timeout`` s; a process that has already
-    exited is left alone.
-    """
-    if proc.poll() is not None:
-        return
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()

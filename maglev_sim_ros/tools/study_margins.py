@@ -27,7 +27,6 @@ import json
 import os
 from pathlib import Path
 import shlex
-import signal
 import subprocess
 import sys
 import time
@@ -116,17 +115,6 @@ def _start_controller(command: str, out) -> subprocess.Popen:
     return proc
 
 
-def _interrupt(proc: subprocess.Popen, timeout: float = 5.0) -> None:
-    """End the controller as Ctrl-C would (SIGINT); kill it if it is still there after."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 def _plot(res, out) -> None:
     fig, (ax_d, ax_g) = pyplot().subplots(1, 2, figsize=(11, 4))
     for ax, key, label in ((ax_d, 'delay_steps', 'extra command delay, steps'),
@@ -173,7 +161,8 @@ def cmd_margins(args) -> int:
         res, parameters = margins_study(sc, actuator, args.quick, evaluate, args.coil_tau)
     finally:
         if proc is not None:
-            _interrupt(proc)
+            from ..ros.processes import interrupt
+            interrupt(proc, 5.0)
     parameters.update({'controller': args.controller or 'built-in', 'attach': args.attach,
                        'coil_tau_s': args.coil_tau})
     wall = time.perf_counter() - t0

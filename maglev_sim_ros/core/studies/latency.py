@@ -82,16 +82,26 @@ def run_case(scenario: Scenario, latency_s: float, tau_s: float, duration: float
         if k < settle:
             acc = None  # ended during the run-in: no peak to report
     if not reason:
-        q = n // 4
-        early, late = dev[q:2 * q].max(), dev[3 * q:].max()
-        if late > 2.0 * early:
-            reason = f'growing: gap deviation {early * 1e3:.3g} -> {late * 1e3:.3g} mm'
+        reason = growing(dev)
     # the digital loop acts at least one step late (module docstring)
     effective = latency_s if loop.ideal else max(latency_s, dt)
     return {'latency_s': latency_s, 'effective_latency_s': effective, 'tau_s': tau_s,
             'min_gap_m': gap_min,
             'peak_car_body_acceleration_m_s2': acc, 'unstable': bool(reason),
             'reason': reason, 'steps': k + 1}
+
+
+def growing(dev) -> str:
+    """
+    Return why the gap oscillation grows, '' if it does not (module docstring).
+
+    ``dev``: per step the largest gap deviation from the start (m), at least 4 steps.
+    """
+    q = len(dev) // 4
+    early, late = np.max(dev[q:2 * q]), np.max(dev[3 * q:])
+    if late > 2.0 * early:
+        return f'growing: gap deviation {early * 1e3:.3g} -> {late * 1e3:.3g} mm'
+    return ''
 
 
 def _case(case: dict) -> dict:

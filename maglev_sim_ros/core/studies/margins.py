@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from . import linear_magnet
-from .latency import study_scenario
+from .latency import growing, study_scenario
 from ..params import Scenario
 
 #: the largest gain factor tried for the upper margin
@@ -75,11 +75,7 @@ def judge(gap, current, h_ref, i_limits, error: str | None = None) -> dict:
     if not reason and at_limit:
         reason = f'currents at their limits ({at_limit} times)'
     if not reason and len(gap) >= 4:
-        dev = np.abs(gap - np.asarray(h_ref)).max(axis=1)
-        q = len(dev) // 4
-        early, late = dev[q:2 * q].max(), dev[3 * q:].max()
-        if late > 2.0 * early:
-            reason = f'growing: gap deviation {early * 1e3:.3g} -> {late * 1e3:.3g} mm'
+        reason = growing(np.abs(gap - np.asarray(h_ref)).max(axis=1))
     return {'unstable': bool(reason), 'reason': reason,
             'min_gap_m': float(gap.min()) if gap.size else math.nan,
             'max_current_a': float(current.max()) if current.size else math.nan,
